@@ -1,0 +1,1 @@
+"""The dissertation's experimental protocols and the ``jaql bench`` commands (chapter 7)."""

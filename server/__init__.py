@@ -1,0 +1,1 @@
+"""The JAQL Studio command line; the web server arrives with the studio."""

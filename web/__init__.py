@@ -1,0 +1,1 @@
+"""Static files of the studio's browser page, shipped as package data."""
