@@ -1,0 +1,28 @@
+"""Registry of the ``jaql bench`` commands: each reproduces a figure or table of Smart 2002."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Bench:
+    """One ``jaql bench NAME`` command.
+
+    add_arguments: adds the bench's own options to its sub-parser.
+    run: takes the parsed arguments, prints a table, returns the figures written by ``--json``.
+    """
+
+    name: str
+    help: str
+    add_arguments: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], dict]
+
+
+def all_benches() -> list[Bench]:
+    """Every bench, in the order ``jaql bench --help`` lists them."""
+    from learner.experiments import fixed_policies, robot_pictures
+
+    return [*fixed_policies.BENCHES, *robot_pictures.BENCHES]
