@@ -205,7 +205,7 @@ class CorridorEnv(RobotEnv):
         features = extract_corridor_features(scan, self.params.features)
         if not features.found:
             return np.zeros(3), features
-        raw = np.array([features.distance_to_end, features.position, features.bearing])
+        raw = np.array([features.end_distance, features.position, features.bearing])
         return np.clip(raw, self.observation_space.low, self.observation_space.high), features
 
     def _observe(self) -> tuple[FloatArray, dict]:

@@ -189,7 +189,8 @@ class ObstaclesEnv(RobotEnv):
         forward = np.array([np.cos(facing), np.sin(facing)])
         left = np.array([-forward[1], forward[0]])
         offsets = rng.uniform(-p.obstacle_offset, p.obstacle_offset, size=len(alongs))
-        return [(start + a * forward + o * left).tolist() for a, o in zip(alongs, offsets)]
+        pairs = zip(alongs, offsets, strict=True)
+        return [(start + a * forward + o * left).tolist() for a, o in pairs]
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -208,17 +209,15 @@ class ObstaclesEnv(RobotEnv):
         return self._observe()
 
     def _set_obstacles(self, obstacles: Any) -> None:
-        centres = np.asarray(obstacles, dtype=float).reshape(-1, 2) if len(obstacles) else None
-        count = 0 if centres is None else len(centres)
-        if count != self.params.n_obstacles or (
-            centres is not None and not np.isfinite(centres).all()
-        ):
-            raise ValueError(
-                f"obstacles must be {self.params.n_obstacles} finite [x, y] pairs, got {obstacles!r}"
-            )
-        radii = np.full((count, 1), self.params.obstacle_radius)
-        circles = np.hstack([centres, radii]) if count else np.zeros((0, 3))
-        self.geometry = Geometry(circles=circles)
+        n = self.params.n_obstacles
+        try:
+            centres = np.asarray(obstacles, dtype=float).reshape(-1, 2)
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"obstacles must be {n} [x, y] pairs, got {obstacles!r}") from error
+        if len(centres) != n or not np.all(np.isfinite(centres)):
+            raise ValueError(f"obstacles must be {n} finite [x, y] pairs, got {obstacles!r}")
+        radii = np.full((n, 1), self.params.obstacle_radius)
+        self.geometry = Geometry(circles=np.hstack([centres, radii]))
 
     def step(self, action: Any) -> tuple[FloatArray, float, bool, bool, dict]:
         turn = float(clip_action(action, self.action_space)[0]) * self.params.max_turn_rate

@@ -23,6 +23,6 @@ class Bench:
 
 def all_benches() -> list[Bench]:
     """Every bench, in the order ``jaql bench --help`` lists them."""
-    from learner.experiments import fixed_policies, robot_pictures
+    from learner.experiments import fixed_policies, robot_worlds
 
-    return [*fixed_policies.BENCHES, *robot_pictures.BENCHES]
+    return [*fixed_policies.BENCHES, *robot_worlds.BENCHES]

@@ -14,8 +14,9 @@ BEARING = 2  # index of the bearing feature in the corridor observation
 class ProportionalCorridorController(SuppliedPolicy):
     """The example policy of 7.3.1: v_r = alpha * theta, alpha drawn in [0.1, 0.5] per run.
 
-    A fresh gain each run spreads the actions taken in any one state, which HEDGER needs to
-    generalise over actions (7.3.1).
+    A program on the robot, so it sees only the extracted features (theta is 0 when the
+    corridor is not found). A fresh gain each run spreads the actions taken in any one state,
+    which HEDGER needs to generalise over actions (7.3.1).
     """
 
     def __init__(self, rng: np.random.Generator, gain_range: tuple[float, float] = (0.1, 0.5)):
@@ -33,55 +34,18 @@ class ProportionalCorridorController(SuppliedPolicy):
         return np.clip([self.gain * float(observation[BEARING])], -1.0, 1.0)
 
 
-class JoystickCorridorDriver(SuppliedPolicy):
-    """Stand-in for the joystick runs of 7.3.2 (figure 7.13): roughly towards the goal, with
-    wiggles and deliberately "wrong" turns, to show the learner much of the state space.
-
-    A steady steering gain on the bearing, plus a slow sinusoidal wiggle of random phase and
-    period, plus bursts of a few steps turning the wrong way.
-    """
-
-    def __init__(
-        self,
-        rng: np.random.Generator,
-        gain: float = 1.2,
-        wiggle: float = 0.35,
-        wrong_turn_probability: float = 0.04,
-        wrong_turn_steps: tuple[int, int] = (3, 8),
-    ):
-        self.rng = rng
-        self.gain = gain
-        self.wiggle = wiggle
-        self.wrong_turn_probability = wrong_turn_probability
-        self.wrong_turn_steps = wrong_turn_steps
-        self.begin_episode()
-
-    def begin_episode(self) -> None:
-        self.step_count = 0
-        self.phase = float(self.rng.uniform(0, 2 * np.pi))
-        self.period = float(self.rng.uniform(15, 30))  # steps per wiggle
-        self.wrong_left = 0
-        self.wrong_sign = 1.0
-
-    def __call__(self, observation: FloatArray) -> FloatArray:
-        self.step_count += 1
-        steer = self.gain * float(observation[BEARING])
-        steer += self.wiggle * np.sin(2 * np.pi * self.step_count / self.period + self.phase)
-        if self.wrong_left == 0 and self.rng.random() < self.wrong_turn_probability:
-            self.wrong_left = int(self.rng.integers(*self.wrong_turn_steps, endpoint=True))
-            self.wrong_sign = float(self.rng.choice([-1.0, 1.0]))
-        if self.wrong_left > 0:
-            self.wrong_left -= 1
-            steer = 0.6 * self.wrong_sign
-        return np.clip([steer], -1.0, 1.0)
+def centre_line_steering(env, lookahead: float, gain: float, lateral_offset: float = 0.0):
+    """Turn rate [action units] aiming at a point ``lookahead`` m ahead on the centre line
+    (shifted ``lateral_offset`` m to the left), from the true pose."""
+    _, y, heading = env.pose
+    target_y = env.params.width / 2 + lateral_offset
+    desired = np.arctan2(target_y - y, lookahead)
+    return gain * float(wrap_angle(desired - heading))
 
 
 class OracleCorridorController(SuppliedPolicy):
     """Reference "optimum" standing in for the dissertation's joystick runs from the
-    evaluation poses: it reads the true pose, which no learner ever sees.
-
-    Steers onto the centre line, aiming at a point ``lookahead`` metres down the corridor.
-    """
+    evaluation poses: it reads the true pose, which no learner ever sees."""
 
     def __init__(self, env, lookahead: float = 1.2, gain: float = 2.5):
         self.env = env.unwrapped
@@ -89,7 +53,50 @@ class OracleCorridorController(SuppliedPolicy):
         self.gain = gain
 
     def __call__(self, observation: FloatArray) -> FloatArray:
-        _, y, heading = self.env.pose
-        centre = self.env.params.width / 2
-        desired = np.arctan2(centre - y, self.lookahead)
-        return np.clip([self.gain * float(wrap_angle(desired - heading))], -1.0, 1.0)
+        return np.clip([centre_line_steering(self.env, self.lookahead, self.gain)], -1.0, 1.0)
+
+
+class JoystickCorridorDriver(SuppliedPolicy):
+    """Stand-in for the joystick runs of 7.3.2 (figure 7.13): a person watching the robot
+    steers it roughly down the corridor, weaving across it and now and then turning the
+    "wrong" way, to show the learner much of the state space.
+
+    Like a person it sees the robot itself (the true pose), not the laser features. The
+    weave is a slow sinusoid of the aim point across the corridor with random amplitude,
+    period and phase per run; wrong turns are bursts of a few steps at a fixed turn rate.
+    """
+
+    def __init__(
+        self,
+        env,
+        rng: np.random.Generator,
+        weave: tuple[float, float] = (0.4, 0.6),
+        wrong_turn_probability: float = 0.05,
+        wrong_turn_steps: tuple[int, int] = (4, 10),
+    ):
+        self.env = env.unwrapped
+        self.rng = rng
+        self.weave = weave
+        self.wrong_turn_probability = wrong_turn_probability
+        self.wrong_turn_steps = wrong_turn_steps
+        self.begin_episode()
+
+    def begin_episode(self) -> None:
+        self.step_count = 0
+        self.amplitude = float(self.rng.uniform(*self.weave))  # [m] across the corridor
+        self.period = float(self.rng.uniform(25, 45))  # steps per weave
+        self.phase = float(self.rng.uniform(0, 2 * np.pi))
+        self.wrong_left = 0
+        self.wrong_sign = 1.0
+
+    def __call__(self, observation: FloatArray) -> FloatArray:
+        self.step_count += 1
+        if self.wrong_left == 0 and self.rng.random() < self.wrong_turn_probability:
+            self.wrong_left = int(self.rng.integers(*self.wrong_turn_steps, endpoint=True))
+            self.wrong_sign = float(self.rng.choice([-1.0, 1.0]))
+        if self.wrong_left > 0:
+            self.wrong_left -= 1
+            return np.array([0.5 * self.wrong_sign])
+        offset = self.amplitude * np.sin(2 * np.pi * self.step_count / self.period + self.phase)
+        steer = centre_line_steering(self.env, 1.0, 1.5, lateral_offset=offset)
+        return np.clip([steer + self.rng.normal(0, 0.05)], -1.0, 1.0)

@@ -8,87 +8,80 @@ from sim.policies.base import SuppliedPolicy
 from sim.robot.kinematics import wrap_angle
 from sim.types import FloatArray
 
-GOAL_HEADING = 1  # observation index of the goal heading (pi/2 straight ahead)
+SAFETY_MARGIN = 0.12  # [m] beyond the -1 clearance (0.1 m), so noise does not trip it
 
 
-def goal_bearing(observation: FloatArray) -> float:
-    """Bearing [rad, CCW +, 0 ahead] of the goal from the dissertation's heading feature."""
-    return float(observation[GOAL_HEADING]) - np.pi / 2
+def goal_bearing(env) -> float:
+    """Bearing [rad, CCW +, 0 ahead] of the goal from the robot's true pose."""
+    x, y, heading = env.pose
+    return float(wrap_angle(np.arctan2(env.goal[1] - y, env.goal[0] - x) - heading))
 
 
-def obstacle_slots(observation: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Distances [m] and bearings [rad, 0 ahead] of the obstacle slots of an observation."""
-    slots = np.asarray(observation[2:], dtype=float).reshape(-1, 2)
-    return slots[:, 0], slots[:, 1] - np.pi / 2
+def cylinders_ahead(env) -> tuple[FloatArray, FloatArray]:
+    """Centre distances [m] and bearings [rad] of the true cylinders, nearest first."""
+    circles = env.geometry.circles
+    offsets = circles[:, :2] - env.pose[:2]
+    distances = np.linalg.norm(offsets, axis=1)
+    bearings = np.asarray(wrap_angle(np.arctan2(offsets[:, 1], offsets[:, 0]) - env.pose[2]))
+    order = np.argsort(distances)
+    return distances[order], bearings[order]
 
 
-def repulsion(distances: FloatArray, bearings: FloatArray, reach: float, strength: float):
-    """Turn rate [rad/s] away from obstacles ahead: stronger the nearer and the more central."""
-    ahead = (distances < reach) & (np.abs(bearings) < np.deg2rad(70))
-    if not np.any(ahead):
-        return 0.0
-    closeness = (reach - distances[ahead]) / reach  # 0 at reach, 1 at contact
-    centrality = np.cos(bearings[ahead])
-    # Turn away from the side the obstacle is on; dead ahead counts as slightly left.
-    side = np.where(bearings[ahead] >= 0, -1.0, 1.0)
-    return float(np.sum(strength * closeness * centrality * side))
+def avoiding_bearing(goal: float, distances: FloatArray, bearings: FloatArray, safe: float):
+    """The bearing to steer along: the goal's, unless a cylinder blocks it within 1.5 m;
+    then the tangent of a circle of radius ``safe`` round that cylinder, on the side nearer
+    the goal direction (a tangent-bug step)."""
+    desired = goal
+    for distance, bearing in zip(distances, bearings, strict=False):
+        if distance > 1.5 or abs(wrap_angle(bearing - desired)) > np.pi / 2:
+            continue
+        half_width = np.arcsin(min(1.0, safe / max(distance, 1e-6)))
+        gap = float(wrap_angle(desired - bearing))
+        if abs(gap) < half_width:
+            desired = bearing + np.copysign(half_width, gap if gap != 0 else 1.0)
+    return float(wrap_angle(desired))
 
 
-class HomingDriver(SuppliedPolicy):
-    """Joystick stand-in for homing (7.4.1): turns towards the goal with wiggles and noise."""
+class OracleHomingController(SuppliedPolicy):
+    """Reference "optimum" for 7.4 (the dissertation drove these by hand): reads the true
+    pose, goal and cylinders, and steers at the goal along safe tangents."""
 
-    def __init__(self, rng: np.random.Generator, gain: float = 1.0, wiggle: float = 0.3):
-        self.rng = rng
+    def __init__(self, env, gain: float = 2.0):
+        self.env = env.unwrapped
         self.gain = gain
+
+    def safe_radius(self) -> float:
+        p = self.env.params
+        return p.kinematics.radius + p.collision_clearance + p.obstacle_radius + SAFETY_MARGIN
+
+    def steer(self) -> float:
+        distances, bearings = cylinders_ahead(self.env)
+        bearing = avoiding_bearing(goal_bearing(self.env), distances, bearings, self.safe_radius())
+        return self.gain * bearing
+
+    def __call__(self, observation: FloatArray) -> FloatArray:
+        return np.clip([self.steer()], -1.0, 1.0)
+
+
+class HomingDriver(OracleHomingController):
+    """Joystick stand-in for 7.4 (homing, and round obstacles when there are any): a person
+    watching the robot steers at the goal along safe tangents, with a slow wiggle and noise.
+
+    Like a person it sees the world itself, not the features the learner gets.
+    """
+
+    def __init__(self, env, rng: np.random.Generator, wiggle: float = 0.35):
+        super().__init__(env, gain=1.2)
+        self.rng = rng
         self.wiggle = wiggle
         self.begin_episode()
 
     def begin_episode(self) -> None:
         self.step_count = 0
         self.phase = float(self.rng.uniform(0, 2 * np.pi))
-        self.period = float(self.rng.uniform(10, 25))
+        self.period = float(self.rng.uniform(12, 25))
 
-    def steer_to_goal(self, observation: FloatArray) -> float:
+    def __call__(self, observation: FloatArray) -> FloatArray:
         self.step_count += 1
         wiggle = self.wiggle * np.sin(2 * np.pi * self.step_count / self.period + self.phase)
-        return self.gain * goal_bearing(observation) + wiggle + self.rng.normal(0, 0.1)
-
-    def __call__(self, observation: FloatArray) -> FloatArray:
-        return np.clip([self.steer_to_goal(observation)], -1.0, 1.0)
-
-
-class ObstacleAvoidingDriver(HomingDriver):
-    """Joystick stand-in for 7.4.3: homing plus a potential-field push round obstacles."""
-
-    def __init__(self, rng: np.random.Generator, reach: float = 1.0, strength: float = 2.0):
-        super().__init__(rng, gain=0.8, wiggle=0.15)
-        self.reach = reach
-        self.strength = strength
-
-    def __call__(self, observation: FloatArray) -> FloatArray:
-        distances, bearings = obstacle_slots(observation)
-        push = repulsion(distances, bearings, self.reach, self.strength)
-        return np.clip([self.steer_to_goal(observation) + push], -1.0, 1.0)
-
-
-class OracleHomingController(SuppliedPolicy):
-    """Reference "optimum" for 7.4 (the dissertation drove these by hand): reads the true
-    pose, goal and cylinders, steers at the goal and round the cylinders with margin."""
-
-    def __init__(self, env, gain: float = 2.0, reach: float = 0.9, strength: float = 3.0):
-        self.env = env.unwrapped
-        self.gain = gain
-        self.reach = reach
-        self.strength = strength
-
-    def __call__(self, observation: FloatArray) -> FloatArray:
-        x, y, heading = self.env.pose
-        to_goal = self.env.goal - np.array([x, y])
-        steer = self.gain * float(wrap_angle(np.arctan2(to_goal[1], to_goal[0]) - heading))
-        circles = self.env.geometry.circles
-        if len(circles):
-            offsets = circles[:, :2] - np.array([x, y])
-            distances = np.linalg.norm(offsets, axis=1) - circles[:, 2]
-            bearings = wrap_angle(np.arctan2(offsets[:, 1], offsets[:, 0]) - heading)
-            steer += repulsion(distances, np.asarray(bearings), self.reach, self.strength)
-        return np.clip([steer], -1.0, 1.0)
+        return np.clip([self.steer() + wiggle + self.rng.normal(0, 0.1)], -1.0, 1.0)

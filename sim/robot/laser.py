@@ -132,9 +132,7 @@ def true_ranges(pose: FloatArray, geometry: Geometry, params: LaserParams) -> Fl
     if len(geometry.walls):
         best = np.minimum(best, ray_segment_distances(origin, directions, geometry.walls).min(1))
     if len(geometry.circles):
-        best = np.minimum(
-            best, ray_circle_distances(origin, directions, geometry.circles).min(1)
-        )
+        best = np.minimum(best, ray_circle_distances(origin, directions, geometry.circles).min(1))
     return np.where(best <= params.range_max, best, _NO_HIT)
 
 
