@@ -14,7 +14,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from learner.types import FloatArray
+from learner.types import FloatArray, IntArray
 
 ValueFunction = Callable[[FloatArray], FloatArray]
 """Values of a batch of actions, shape (n, action_dims) -> (n,), at one fixed state."""
@@ -190,3 +190,166 @@ def greedy_action(
     if len(low) == 1:
         return greedy_action_1d(value_of, float(low[0]), float(high[0]), params)
     return greedy_action_box(value_of, low, high, params)
+
+
+BatchValueFunction = Callable[[IntArray, FloatArray], FloatArray]
+"""Values at many states at once: (state indices (n,), actions (n, 1)) -> (n,)."""
+
+_GOLDEN = 0.5 * (3.0 - np.sqrt(5.0))
+_SQRT_EPS = np.sqrt(np.finfo(float).eps)
+
+
+class BatchGreedy(NamedTuple):
+    """Greedy actions at many states."""
+
+    actions: FloatArray  # (m, 1)
+    values: FloatArray  # (m,)
+    calls: int  # batched calls of value_of made
+
+
+def brent_bounded_batch(
+    f: BatchValueFunction, a: FloatArray, b: FloatArray, xatol: float, maxiter: int
+) -> tuple[FloatArray, FloatArray, int]:
+    """Brent's bounded minimisation (scipy's fminbound, step for step) run on m brackets at
+    once: every iteration evaluates all the still-active brackets in one call of f.
+
+    f(indices, x) is the function to MINIMISE at bracket ``indices``; a, b: (m,) brackets.
+    Returns (x, f(x), calls).
+    """
+    a, b = a.astype(float).copy(), b.astype(float).copy()
+    m = len(a)
+    everyone = np.arange(m)
+    xf = a + _GOLDEN * (b - a)
+    fx = f(everyone, xf[:, None])
+    fulc, nfc, ffulc, fnfc = xf.copy(), xf.copy(), fx.copy(), fx.copy()
+    rat, e = np.zeros(m), np.zeros(m)
+    calls = 1
+    for _ in range(maxiter):
+        xm = 0.5 * (a + b)
+        tol1 = _SQRT_EPS * np.abs(xf) + xatol / 3.0
+        tol2 = 2.0 * tol1
+        active = np.abs(xf - xm) > (tol2 - 0.5 * (b - a))
+        if not active.any():
+            break
+        idx = np.flatnonzero(active)
+        x = _brent_step(idx, a, b, xf, fx, fulc, ffulc, nfc, fnfc, rat, e, xm, tol1, tol2)
+        fu = f(idx, x[:, None])
+        calls += 1
+        _brent_accept(idx, x, fu, a, b, xf, fx, fulc, ffulc, nfc, fnfc)
+    return xf, fx, calls
+
+
+def _brent_step(idx, a, b, xf, fx, fulc, ffulc, nfc, fnfc, rat, e, xm, tol1, tol2):
+    """The next trial point of each active bracket: parabolic if acceptable, else golden.
+    Updates rat and e in place, as fminbound's loop does."""
+    a_, b_, x_, fx_, xm_, t1, t2 = a[idx], b[idx], xf[idx], fx[idx], xm[idx], tol1[idx], tol2[idx]
+    r = (x_ - nfc[idx]) * (fx_ - ffulc[idx])
+    q = (x_ - fulc[idx]) * (fx_ - fnfc[idx])
+    p = (x_ - fulc[idx]) * q - (x_ - nfc[idx]) * r
+    q = 2.0 * (q - r)
+    p = np.where(q > 0, -p, p)
+    q = np.abs(q)
+    e_old = e[idx].copy()
+    try_parabola = np.abs(e_old) > t1
+    accept = (
+        try_parabola
+        & (np.abs(p) < np.abs(0.5 * q * e_old))
+        & (p > q * (a_ - x_))
+        & (p < q * (b_ - x_))
+    )
+    with np.errstate(divide="ignore", invalid="ignore"):
+        parabolic = np.where(accept, p / np.where(q == 0, 1.0, q), 0.0)
+    near_edge = accept & (((x_ + parabolic - a_) < t2) | ((b_ - x_ - parabolic) < t2))
+    toward_middle = np.sign(xm_ - x_) + ((xm_ - x_) == 0)
+    parabolic = np.where(near_edge, t1 * toward_middle, parabolic)
+    golden_e = np.where(x_ >= xm_, a_ - x_, b_ - x_)  # the larger part of the bracket
+    new_rat = np.where(accept, parabolic, _GOLDEN * golden_e)
+    e[idx] = np.where(accept, rat[idx], golden_e)
+    rat[idx] = new_rat
+    step_sign = np.sign(new_rat) + (new_rat == 0)
+    return x_ + step_sign * np.maximum(np.abs(new_rat), t1)
+
+
+def _brent_accept(idx, x, fu, a, b, xf, fx, fulc, ffulc, nfc, fnfc):
+    """Shrink each active bracket round its best point and keep the last three points."""
+    better = fu <= fx[idx]
+    x_old, f_old = xf[idx].copy(), fx[idx].copy()
+    # Improvement: the bracket side beyond the old best closes in, points shift down.
+    a[idx] = np.where(better & (x >= x_old), x_old, np.where(~better & (x < x_old), x, a[idx]))
+    b[idx] = np.where(better & (x < x_old), x_old, np.where(~better & (x >= x_old), x, b[idx]))
+    second = ~better & ((fu <= fnfc[idx]) | (nfc[idx] == x_old))
+    third = (
+        ~better & ~second & ((fu <= ffulc[idx]) | (fulc[idx] == x_old) | (fulc[idx] == nfc[idx]))
+    )
+    shift = better | second
+    new_fulc = np.where(shift, nfc[idx], np.where(third, x, fulc[idx]))
+    new_ffulc = np.where(shift, fnfc[idx], np.where(third, fu, ffulc[idx]))
+    new_nfc = np.where(better, x_old, np.where(second, x, nfc[idx]))
+    new_fnfc = np.where(better, f_old, np.where(second, fu, fnfc[idx]))
+    fulc[idx], ffulc[idx], nfc[idx], fnfc[idx] = new_fulc, new_ffulc, new_nfc, new_fnfc
+    xf[idx] = np.where(better, x, x_old)
+    fx[idx] = np.where(better, fu, f_old)
+
+
+def greedy_actions_batch(
+    value_of: BatchValueFunction,
+    m: int,
+    low: float,
+    high: float,
+    params: SearchParams = SearchParams(),
+) -> BatchGreedy:
+    """Algorithm 9 at m states at once (one-dimensional actions): the same samples, the same
+    pass of pairwise bisection and the same Brent iterations as greedy_action_1d, each stage
+    one batched call of value_of for every state."""
+    n = params.initial_samples
+    samples = np.linspace(low, high, n)
+    states = np.repeat(np.arange(m), n)
+    values = value_of(states, np.tile(samples, m)[:, None]).reshape(m, n)
+    brackets = [_bisection_plan(samples, values[i], params.bisection_peaks) for i in range(m)]
+    mid_states = np.concatenate([np.full(len(mid), i) for i, (mid, _) in enumerate(brackets)])
+    mids = np.concatenate([mid for mid, _ in brackets])
+    mid_values = value_of(mid_states.astype(np.int64), mids[:, None]) if len(mids) else mids
+    best_a, best_v, lo, hi = _brackets_from(samples, values, mid_states, mids, mid_values)
+    calls = 2
+    open_ = np.flatnonzero(hi > lo)
+    if len(open_):
+        x, fx, used = brent_bounded_batch(
+            lambda idx, a: -value_of(open_[idx], a),
+            lo[open_],
+            hi[open_],
+            params.tolerance * (high - low),
+            params.brent_evaluations,
+        )
+        calls += used
+        improved = -fx > best_v[open_]
+        best_a[open_[improved]], best_v[open_[improved]] = x[improved], -fx[improved]
+    return BatchGreedy(best_a[:, None], best_v, calls)
+
+
+def _bisection_plan(samples: FloatArray, values: FloatArray, peaks: int):
+    """Midpoints to evaluate for one state (as pairwise_bisection_bracket)."""
+    pairs = {
+        (min(i, j), max(i, j))
+        for i in local_maxima(values, peaks)
+        for j in (i - 1, i + 1)
+        if 0 <= j < len(samples)
+    }
+    return np.array([0.5 * (samples[i] + samples[j]) for i, j in sorted(pairs)]), None
+
+
+def _brackets_from(samples, values, mid_states, mids, mid_values):
+    """Per state: the best point seen and the bracket between its neighbours."""
+    m = len(values)
+    best_a, best_v = np.empty(m), np.empty(m)
+    lo, hi = np.empty(m), np.empty(m)
+    for i in range(m):
+        mine = mid_states == i
+        seen_a = np.concatenate([samples, mids[mine]])
+        seen_v = np.concatenate([values[i], mid_values[mine]])
+        order = np.argsort(seen_a, kind="stable")
+        seen_a, seen_v = seen_a[order], seen_v[order]
+        best = int(np.argmax(seen_v))
+        best_a[i], best_v[i] = seen_a[best], seen_v[best]
+        lo[i] = seen_a[max(best - 1, 0)]
+        hi[i] = seen_a[min(best + 1, len(seen_a) - 1)]
+    return best_a, best_v, lo, hi

@@ -76,3 +76,41 @@ def test_bad_bounds_and_params_raise():
         greedy_action(lambda a: a[:, 0], -np.inf, 1.0)
     with pytest.raises(ValueError, match="initial_samples"):
         SearchParams(initial_samples=1)
+
+
+def test_batched_brent_takes_scipys_steps_on_every_bracket():
+    from scipy.optimize import minimize_scalar
+
+    from learner.action_search import brent_bounded_batch
+
+    rng = np.random.default_rng(0)
+    centres, widths = rng.uniform(-1, 1, 40), rng.uniform(1, 5, 40)
+
+    def f(i, x):
+        return -np.cos(widths[i] * (x[:, 0] - centres[i])) + 0.1 * x[:, 0] ** 3
+
+    x, fx, _ = brent_bounded_batch(f, np.full(40, -1.0), np.full(40, 1.0), 1e-4, 50)
+    for i in range(40):
+        ref = minimize_scalar(
+            lambda a, i=i: f(np.array([i]), np.array([[a]]))[0],
+            bounds=(-1, 1),
+            method="bounded",
+            options={"xatol": 1e-4, "maxiter": 50},
+        )
+        assert x[i] == pytest.approx(ref.x, abs=1e-8)  # the same steps, up to rounding
+        assert fx[i] == pytest.approx(ref.fun, abs=1e-10)
+
+
+def test_batched_greedy_equals_one_state_at_a_time():
+    from learner.action_search import greedy_actions_batch
+
+    shifts = np.linspace(-2, 2, 30)
+
+    def batch(i, a):
+        return np.cos(3 * np.pi * a[:, 0] + shifts[i]) + 0.3 * a[:, 0]
+
+    together = greedy_actions_batch(batch, 30, -1.0, 1.0)
+    for i in range(30):
+        alone = greedy_action(lambda a, i=i: batch(np.full(len(a), i), a), -1.0, 1.0)
+        assert together.actions[i, 0] == pytest.approx(alone.action[0], abs=1e-9)
+        assert together.values[i] == pytest.approx(alone.value, abs=1e-12)
