@@ -23,6 +23,11 @@ class Bench:
 
 def all_benches() -> list[Bench]:
     """Every bench, in the order ``jaql bench --help`` lists them."""
-    from learner.experiments import fixed_policies, robot_worlds
+    from learner.experiments import fixed_policies, mountain_car, robot_worlds, speed
 
-    return [*fixed_policies.BENCHES, *robot_worlds.BENCHES]
+    return [
+        *fixed_policies.BENCHES,
+        *robot_worlds.BENCHES,
+        *speed.BENCHES,
+        *mountain_car.BENCHES,
+    ]

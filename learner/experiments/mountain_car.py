@@ -1,0 +1,153 @@
+"""Mountain-car with JAQL: 10 demonstrations, then phase-two runs (Smart 2002, 6.1.1, 7.1)."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from learner.experiments.benches import Bench
+from learner.experiments.evaluation import summarize
+from learner.experiments.runner import evaluate_greedy, run_learning_episode
+from learner.experiments.statistics import curve_summary, plot_curves, print_curve
+from learner.hedger import Hedger, HedgerParams
+from learner.jaql import JaqlAgent, JaqlParams, Phase
+from sim.mountain_car import DEMONSTRATION_START, EVALUATION_STARTS, MountainCarEnv
+from sim.policies.mountain_car import EnergyPumpingDriver
+
+
+@dataclass(frozen=True)
+class MountainCarProtocol:
+    """Section 6.1.1's protocol; exploration is ours (the dissertation does not state it)."""
+
+    demonstrations: int = 10  # phase-one runs from rest at the valley bottom
+    runs: int = 500  # phase-two training runs, from uniformly random states
+    evaluate_every: int = 10  # phase-two runs between evaluations on the 100-start grid
+    max_steps: int = 200
+    gamma: float = 0.99
+    alpha: float = 0.2
+    epsilon: float = 0.1  # exploration probability (ours)
+    sigma: float = 0.2  # [force units] exploration noise on the greedy action (ours)
+
+
+def make_hedger(env: MountainCarEnv, protocol: MountainCarProtocol, **overrides: Any) -> Hedger:
+    """HEDGER over (x, v, a) with the protocol's alpha and gamma and the n-step bound."""
+    params = HedgerParams(
+        alpha=protocol.alpha, gamma=protocol.gamma, horizon=protocol.max_steps, **overrides
+    )
+    space, actions = env.observation_space, env.action_space
+    return Hedger(space.low, space.high, actions.low, actions.high, params)
+
+
+def evaluate(value_function: Hedger, protocol: MountainCarProtocol) -> dict[str, float]:
+    """Greedy runs from the 100 grid starts: reward, steps, success %, non-default %."""
+    starts = [{"state": s} for s in EVALUATION_STARTS]
+    found = evaluate_greedy(
+        lambda: MountainCarEnv(max_steps=protocol.max_steps),
+        value_function,
+        starts,
+        protocol.max_steps,
+    )
+    summary = summarize(found.result)
+    return {
+        "reward": summary.mean_reward,
+        "steps": summary.mean_steps,
+        "success": summary.success_percent,
+        "non_default": 100 * found.non_default_share,
+    }
+
+
+def run_seed(
+    seed: int, protocol: MountainCarProtocol, learner: str = "hedger", progress: bool = False
+) -> list[dict[str, float]]:
+    """One learning experiment; the curve: one evaluation every evaluate_every runs."""
+    rng = np.random.default_rng(seed)
+    env = MountainCarEnv(max_steps=protocol.max_steps)
+    env.reset(seed=seed)
+    value_function = make_hedger(env, protocol, **LEARNERS[learner])
+    # Mountain-car's demonstrations were recorded runs: no fallback to the demonstrator.
+    agent = JaqlAgent(
+        value_function,
+        env.action_space.low,
+        env.action_space.high,
+        rng,
+        JaqlParams(epsilon=protocol.epsilon, sigma=protocol.sigma),
+    )
+    driver = EnergyPumpingDriver(np.random.default_rng(seed + 10_000))
+    for _ in range(protocol.demonstrations):
+        run_learning_episode(
+            env,
+            agent,
+            Phase.ONE,
+            protocol.max_steps,
+            demonstrator=driver,
+            options={"state": DEMONSTRATION_START},
+        )
+    curve = [{"runs": 0, **evaluate(value_function, protocol)}]
+    for run in range(1, protocol.runs + 1):
+        run_learning_episode(env, agent, Phase.TWO, protocol.max_steps)
+        if run % protocol.evaluate_every == 0:
+            curve.append({"runs": run, **evaluate(value_function, protocol)})
+            if progress:
+                point = curve[-1]
+                print(
+                    f"  seed {seed} run {run:4d}: reward {point['reward']:5.2f} steps "
+                    f"{point['steps']:6.1f} success {point['success']:5.1f}% "
+                    f"non-default {point['non_default']:5.1f}%  ({len(value_function)} points)",
+                    flush=True,
+                )
+    return curve
+
+
+LEARNERS: dict[str, dict[str, Any]] = {
+    "hedger": {},  # every feature on, LWA for unsure predictions (7.1)
+}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--learner", choices=sorted(LEARNERS), default="hedger")
+    parser.add_argument("--runs", type=int, default=500, help="phase-two training runs")
+    parser.add_argument("--seeds", type=int, default=10, help="independent experiments")
+    parser.add_argument("--workers", type=int, default=2, help="processes running seeds")
+    parser.add_argument("--plot", metavar="PATH", help="write the learning curves as PNG")
+
+
+def run(args: argparse.Namespace) -> dict:
+    if args.runs < 1 or args.seeds < 1 or args.workers < 1:
+        raise ValueError("--runs, --seeds and --workers must be at least 1")
+    protocol = MountainCarProtocol(runs=args.runs)
+    start = time.perf_counter()
+    print(
+        f"mountain-car, {args.learner}, {args.seeds} seed(s) x {args.runs} phase-two runs",
+        flush=True,
+    )
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        futures = [
+            pool.submit(run_seed, seed, protocol, args.learner, True) for seed in range(args.seeds)
+        ]
+        curves = [future.result() for future in futures]
+    summary = curve_summary(curves)
+    print_curve(summary, "table 7.2 JAQL after 500 runs: reward 0.46, steps 70.87, 95.33 %")
+    if args.plot:
+        plot_curves(summary, args.plot, f"Mountain-car, {args.learner} ({args.seeds} seeds)")
+    return {
+        "curve": summary,
+        "final": summary[-1],
+        "seconds": time.perf_counter() - start,
+        "config": {"learner": args.learner, "seeds": args.seeds, **asdict(protocol)},
+    }
+
+
+BENCHES = [
+    Bench(
+        "mountain-car",
+        "JAQL on mountain-car: 10 demonstrations, phase-two runs, "
+        "evaluations on the 100-start grid (table 7.2, figures 7.4-7.7)",
+        add_arguments,
+        run,
+    )
+]

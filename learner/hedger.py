@@ -1,0 +1,580 @@
+"""HEDGER: safe locally weighted Q-value approximation (Smart 2002, section 4.6, algs. 7-8).
+
+Inputs are (state, action) vectors scaled per dimension to [0, 1] by their declared bounds
+(section 4.5.2), so distances, bandwidths and the kappa radius are all in those scaled units.
+A prediction is "confident" (LWR answers) only when k stored points lie within the kappa
+radius, the query is inside their independent variable hull and the value lies inside the
+Q-value bounds; otherwise HEDGER "does not know" and answers with the default value or, by
+choice, the locally weighted average (algorithm 7, 4.7.1).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from enum import IntEnum
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from learner.action_search import (
+    BatchGreedy,
+    GreedyAction,
+    SearchParams,
+    greedy_action,
+    greedy_actions_batch,
+)
+from learner.bandwidth import select_bandwidth
+from learner.hull import inside_hull
+from learner.kdtree import KDTree, Neighbours
+from learner.local_fit import hull_and_fit_few, hull_and_fit_one
+from learner.lwr import lwa_predict, lwr_predict
+from learner.types import BoolArray, FloatArray, IntArray
+
+FEW_QUERIES = 8  # up to this many queries, one LAPACK QR each beats the batched code
+
+
+POOL_FACTOR = 4  # a greedy search at one state gathers this many times k candidates once
+
+
+class NeighbourPool:
+    """The K nearest stored points of one query, reused for queries near it while that is
+    provably exact: a pool point set whose k-th nearest to q lies strictly within
+    D_K - |q - q0| of q contains q's true k nearest (every point outside the pool is at
+    least D_K from q0). Otherwise it answers None and the tree is asked.
+    """
+
+    def __init__(self, tree: KDTree, centre: FloatArray, size: int) -> None:
+        found = tree.query(centre[None, :], size)
+        keep = found.indices[0] >= 0
+        self.centre = centre
+        self.indices = found.indices[0][keep]
+        self.points = tree.points[self.indices]
+        # Fewer stored points than asked for: the pool holds all of them, always exact.
+        self.reach = found.distances[0][-1] if keep.all() else np.inf
+
+    def query(self, q: FloatArray, k: int):
+        if len(self.indices) < k:
+            return None
+        distances = np.linalg.norm(self.points - q, axis=1)
+        order = np.lexsort((self.indices, distances))[:k]
+        if not distances[order[-1]] + np.linalg.norm(q - self.centre) < self.reach:
+            return None
+        return Neighbours(self.indices[order][None, :], distances[order][None, :])
+
+
+class Source(IntEnum):
+    """Which path answered a prediction."""
+
+    LWR = 0  # confident: the local linear model
+    LWA = 1  # unsure, answered by the locally weighted average
+    DEFAULT = 2  # unsure, answered by the default Q-value
+
+
+class Reason(IntEnum):
+    """Why a prediction was or was not confident."""
+
+    CONFIDENT = 0
+    TOO_FEW_POINTS = 1  # fewer than k stored points within the kappa radius
+    OUTSIDE_HULL = 2  # the query is outside the neighbours' independent variable hull
+    OUT_OF_BOUNDS = 3  # LWR's value is outside [Q_min, Q_max]
+
+
+@dataclass(frozen=True)
+class HedgerParams:
+    """HEDGER's settings; every switch exists for the ablations of chapter 6."""
+
+    k: int = 10  # neighbours per prediction; at least the input dimension + 2 (4.7.1)
+    kappa: float = 0.01  # lowest kernel weight used: radius h * sqrt(-ln kappa) (4.7.1)
+    bag_size: int = 32  # points per kd-tree leaf before it splits (4.6.2)
+    alpha: float = 0.2  # learning rate (7.1: 0.2)
+    gamma: float = 0.99  # discount factor (7.1: 0.99)
+    default_q: float = 0.0  # the "don't know" value; must lie inside the Q bounds
+    bandwidth: float = 0.15  # [scaled units] fixed h when auto_bandwidth is off and before
+    # a leaf's first estimate (the dissertation's 1.0 for mountain-car was in raw units)
+    bandwidth_range: tuple[float, float] = (0.02, 1.0)  # [scaled units] Brent's search range
+    bandwidth_every: int = 100  # re-estimate touched leaves after this many insertions
+    use_hull: bool = True  # independent variable hull check (4.6.3)
+    use_lwa: bool = True  # unsure predictions answered by LWA instead of default_q
+    smoothing: bool = True  # region smoothing of the neighbours (algorithm 8 lines 7-8)
+    auto_bandwidth: bool = True  # per-leaf LOOCV bandwidth (4.7.2)
+    reward_bounds: tuple[float, float] | None = None  # declared (r_min, r_max), else observed
+    horizon: int | None = None  # most steps in an episode: the n-step bound of 4.6.4
+    search: SearchParams = field(default_factory=SearchParams)
+
+    def __post_init__(self) -> None:
+        checks = [
+            (self.k >= 2, f"k must be >= 2, got {self.k}"),
+            (0 < self.kappa < 1, f"kappa must be in (0, 1), got {self.kappa}"),
+            (self.bag_size >= 2, f"bag_size must be >= 2, got {self.bag_size}"),
+            (0 < self.alpha <= 1, f"alpha must be in (0, 1], got {self.alpha}"),
+            (0 <= self.gamma < 1, f"gamma must be in [0, 1), got {self.gamma}"),
+            (self.bandwidth > 0, f"bandwidth must be > 0, got {self.bandwidth}"),
+            (
+                0 < self.bandwidth_range[0] < self.bandwidth_range[1],
+                f"bandwidth_range must be 0 < low < high, got {self.bandwidth_range}",
+            ),
+            (
+                self.bandwidth_every >= 1,
+                f"bandwidth_every must be >= 1, got {self.bandwidth_every}",
+            ),
+            (
+                self.horizon is None or self.horizon >= 1,
+                f"horizon must be >= 1, got {self.horizon}",
+            ),
+        ]
+        for ok, message in checks:
+            if not ok:
+                raise ValueError(message)
+        if self.reward_bounds is not None and not self.reward_bounds[0] <= self.reward_bounds[1]:
+            raise ValueError(f"reward_bounds must be (r_min, r_max), got {self.reward_bounds}")
+
+
+class Prediction(NamedTuple):
+    """Batched predictions, every field shaped (m,)."""
+
+    values: FloatArray
+    source: IntArray  # Source codes
+    reason: IntArray  # Reason codes
+
+
+class Neighbourhood(NamedTuple):
+    """What one batch of queries found in the store."""
+
+    indices: IntArray  # (m, k) stored point indices, -1 where missing
+    weights: FloatArray  # (m, k) kernel weights, 0 where masked
+    mask: BoolArray  # (m, k) within the kappa radius
+    bandwidth: FloatArray  # (m,)
+
+
+class Update(NamedTuple):
+    """One training step of algorithm 8."""
+
+    q_new: float  # the value stored with the new point
+    q_old: float  # the prediction at (s_t, a_t) before the update
+    q_next: float  # the best next-state value (0 if terminal)
+
+
+class Hedger:
+    """The HEDGER Q-value approximator over Box states and actions."""
+
+    def __init__(
+        self,
+        state_low: FloatArray,
+        state_high: FloatArray,
+        action_low: FloatArray,
+        action_high: FloatArray,
+        params: HedgerParams | None = None,
+    ) -> None:
+        self.params = params or HedgerParams()
+        self.state_low, self.state_high = _bounds(state_low, state_high, "state")
+        self.action_low, self.action_high = _bounds(action_low, action_high, "action")
+        self.low = np.concatenate([self.state_low, self.action_low])
+        self.span = np.concatenate([self.state_high, self.action_high]) - self.low
+        self.span[self.span == 0] = 1.0  # a fixed dimension adds no distance
+        self.dims = len(self.low)
+        if self.params.k < self.dims + 2:
+            raise ValueError(
+                f"k = {self.params.k} is too small for {self.dims} inputs; use k >= {self.dims + 2}"
+            )
+        self.tree = KDTree(self.dims, self.params.bag_size)
+        self.values = np.zeros(1024)
+        self.leaf_bandwidth: dict[int, float] = {}
+        self.reward_range = self.params.reward_bounds
+        self.insertions_since_bandwidth = 0
+        self.predictions = 0
+        self.confident = 0
+        self._pool: NeighbourPool | None = None  # only set during one greedy search
+        self._pooling = False
+        self._check_default_inside_bounds()
+
+    # ---- sizes and counters -------------------------------------------------------------
+    def __len__(self) -> int:
+        return len(self.tree)
+
+    @property
+    def n_leaves(self) -> int:
+        return self.tree.n_leaves
+
+    @property
+    def confident_share(self) -> float:
+        """Share of predictions answered by LWR so far (figure 7.5); 0 before any."""
+        return self.confident / self.predictions if self.predictions else 0.0
+
+    def reset_counters(self) -> None:
+        self.predictions = self.confident = 0
+
+    # ---- Q-value bounds (4.6.4) ---------------------------------------------------------
+    def q_bounds(self) -> tuple[float, float]:
+        """(Q_min, Q_max) from the reward range, including the terminal value 0."""
+        if self.reward_range is None:
+            return 0.0, 0.0
+        gamma, n = self.params.gamma, self.params.horizon
+        total = 1 / (1 - gamma) if n is None else (1 - gamma ** (n + 1)) / (1 - gamma)
+        r_min, r_max = self.reward_range
+        return min(r_min, 0.0) * total, max(r_max, 0.0) * total
+
+    def observe_reward(self, reward: float) -> None:
+        """Widen the observed reward range (algorithm 8 line 1)."""
+        if self.reward_range is None:
+            self.reward_range = (reward, reward)
+        else:
+            self.reward_range = (
+                min(self.reward_range[0], reward),
+                max(self.reward_range[1], reward),
+            )
+
+    def _check_default_inside_bounds(self) -> None:
+        q_min, q_max = self.q_bounds()
+        if self.params.reward_bounds is not None and not q_min <= self.params.default_q <= q_max:
+            raise ValueError(
+                f"default_q {self.params.default_q} lies outside the Q bounds [{q_min}, {q_max}] "
+                f"implied by reward_bounds; choose a default inside them"
+            )
+
+    # ---- inputs -------------------------------------------------------------------------
+    def scale(self, states: FloatArray, actions: FloatArray) -> FloatArray:
+        """(state, action) rows scaled to [0, 1] per dimension, shape (m, dims)."""
+        states = _rows(states, len(self.state_low), "states")
+        actions = _rows(actions, len(self.action_low), "actions")
+        if len(states) != len(actions):
+            raise ValueError(f"{len(states)} states but {len(actions)} actions; pass one each")
+        return (np.hstack([states, actions]) - self.low) / self.span
+
+    # ---- prediction (algorithm 7) -------------------------------------------------------
+    def predict(self, states: FloatArray, actions: FloatArray) -> Prediction:
+        """Q-values of (state, action) pairs, batched: states (m, ds), actions (m, da)."""
+        prediction, _ = self._predict_scaled(self.scale(states, actions))
+        return prediction
+
+    def _neighbourhood(self, queries: FloatArray) -> Neighbourhood:
+        k = self.params.k
+        found = self._pooled_query(queries[0]) if len(queries) == 1 and self._pooling else None
+        if found is None:
+            found = self.tree.query(queries, k)
+        bandwidth = self._bandwidth_for(found.indices[:, 0])
+        radius = bandwidth * np.sqrt(-np.log(self.params.kappa))
+        mask = (found.indices >= 0) & (found.distances <= radius[:, None])
+        # The Gaussian kernel (4.5.1), zero outside the kappa radius.
+        weights = np.where(mask, np.exp(-((found.distances / bandwidth[:, None]) ** 2)), 0.0)
+        return Neighbourhood(found.indices, weights, mask, bandwidth)
+
+    def _pooled_query(self, query: FloatArray) -> Neighbours | None:
+        """The k nearest from the greedy search's pool, re-centred here when it cannot
+        answer exactly; None sends the query to the tree."""
+        k = self.params.k
+        found = self._pool.query(query, k) if self._pool is not None else None
+        if found is None and len(self.tree):
+            self._pool = NeighbourPool(self.tree, query, POOL_FACTOR * k)
+            found = self._pool.query(query, k)
+        return found
+
+    def _bandwidth_for(self, nearest: IntArray) -> FloatArray:
+        """Bandwidth of the leaf owning each query's nearest point (4.7.2)."""
+        fixed = np.full(len(nearest), self.params.bandwidth)
+        if not self.params.auto_bandwidth or not self.leaf_bandwidth or len(self.tree) == 0:
+            return fixed
+        has = nearest >= 0
+        leaves = self.tree.leaf_of(nearest[has])
+        fixed[has] = [self.leaf_bandwidth.get(int(leaf), self.params.bandwidth) for leaf in leaves]
+        return fixed
+
+    def _predict_one(self, query: FloatArray) -> tuple[Prediction, Neighbourhood]:
+        """_predict_scaled for a single query, with a fraction of the array operations."""
+        p = self.params
+        near = self._neighbourhood(query[None, :])
+        mask = near.mask[0]
+        value, source, reason = p.default_q, Source.DEFAULT, Reason.TOO_FEW_POINTS
+        if mask.all():
+            indices = near.indices[0]
+            inside, fitted = hull_and_fit_one(
+                self.tree.points[indices],
+                self.values[indices],
+                query,
+                near.weights[0],
+                p.use_hull,
+            )
+            q_min, q_max = self.q_bounds()
+            if not inside:
+                reason = Reason.OUTSIDE_HULL
+            elif not q_min <= fitted <= q_max:
+                reason = Reason.OUT_OF_BOUNDS
+            else:
+                value, source, reason = fitted, Source.LWR, Reason.CONFIDENT
+        if source != Source.LWR and p.use_lwa and mask.any():
+            weights = near.weights[0][mask]
+            value = float(weights @ self.values[near.indices[0][mask]] / weights.sum())
+            source = Source.LWA
+        self.predictions += 1
+        self.confident += int(source == Source.LWR)
+        prediction = Prediction(np.array([value]), np.array([source]), np.array([reason]))
+        return prediction, near
+
+    def _predict_scaled(self, queries: FloatArray) -> tuple[Prediction, Neighbourhood]:
+        m, p = len(queries), self.params
+        if m == 1 and len(self.tree) > 0:
+            return self._predict_one(queries[0])
+        values = np.full(m, p.default_q)
+        source = np.full(m, Source.DEFAULT, dtype=np.int64)
+        reason = np.full(m, Reason.TOO_FEW_POINTS, dtype=np.int64)
+        if len(self.tree) == 0:
+            self.predictions += m
+            empty = np.zeros((m, p.k))
+            return Prediction(values, source, reason), Neighbourhood(
+                np.full((m, p.k), -1), empty, empty.astype(bool), np.full(m, p.bandwidth)
+            )
+        near = self._neighbourhood(queries)
+        safe_indices = np.maximum(near.indices, 0)
+        neighbour_x = self.tree.points[safe_indices]  # (m, k, dims)
+        neighbour_y = self.values[safe_indices]  # (m, k)
+        enough = near.mask.all(axis=1)
+        confident = self._confident_lwr(
+            queries, near, neighbour_x, neighbour_y, enough, values, reason
+        )
+        source[confident] = Source.LWR
+        unsure = ~confident & near.mask.any(axis=1)
+        if p.use_lwa and unsure.any():
+            values[unsure] = lwa_predict(
+                neighbour_y[unsure], near.weights[unsure], near.mask[unsure]
+            )
+            source[unsure] = Source.LWA
+        self.predictions += m
+        self.confident += int(confident.sum())
+        return Prediction(values, source, reason), near
+
+    def _confident_lwr(self, queries, near, neighbour_x, neighbour_y, enough, values, reason):
+        """Fill values and reasons where LWR may answer; returns the confident mask."""
+        confident = enough.copy()
+        rows = np.flatnonzero(enough)
+        if len(rows) == 0:
+            return confident
+        if len(rows) <= FEW_QUERIES:
+            inside, fitted = hull_and_fit_few(
+                neighbour_x[rows],
+                neighbour_y[rows],
+                queries[rows],
+                near.weights[rows],
+                self.params.use_hull,
+            )
+            reason[rows[~inside]] = Reason.OUTSIDE_HULL
+            confident[rows[~inside]] = False
+            return self._accept_in_bounds(rows[inside], fitted[inside], confident, values, reason)
+        if self.params.use_hull:
+            inside = inside_hull(neighbour_x[rows], near.mask[rows], queries[rows])
+            reason[rows[~inside]] = Reason.OUTSIDE_HULL
+            confident[rows[~inside]] = False
+            rows = rows[inside]
+        if len(rows) == 0:
+            return confident
+        fit = lwr_predict(neighbour_x[rows], neighbour_y[rows], queries[rows], near.weights[rows])
+        return self._accept_in_bounds(rows, fit.prediction, confident, values, reason)
+
+    def _accept_in_bounds(self, rows, fitted, confident, values, reason):
+        """Algorithm 7 lines 11-12: LWR values outside [Q_min, Q_max] are not trusted."""
+        q_min, q_max = self.q_bounds()
+        in_bounds = (fitted >= q_min) & (fitted <= q_max)
+        reason[rows[~in_bounds]] = Reason.OUT_OF_BOUNDS
+        confident[rows[~in_bounds]] = False
+        values[rows[in_bounds]] = fitted[in_bounds]
+        reason[rows[in_bounds]] = Reason.CONFIDENT
+        return confident
+
+    # ---- greedy action (4.8) ------------------------------------------------------------
+    def greedy(self, state: FloatArray) -> GreedyAction:
+        """The action of highest predicted value at one state, and that value."""
+        state = _rows(state, len(self.state_low), "state")[0]
+        scaled_state = (state - self.state_low) / self.span[: len(self.state_low)]
+
+        def value_of(actions: FloatArray) -> FloatArray:
+            # The search only proposes finite actions inside the bounds: no re-validation.
+            scaled_actions = (actions - self.action_low) / self.span[len(self.state_low) :]
+            queries = np.hstack(
+                [np.broadcast_to(scaled_state, (len(actions), len(state))), scaled_actions]
+            )
+            return self._predict_scaled(queries)[0].values
+
+        self._pooling = True  # Brent's single queries stay near each other: pool them
+        try:
+            return greedy_action(value_of, self.action_low, self.action_high, self.params.search)
+        finally:
+            self._pooling, self._pool = False, None
+
+    def greedy_many(self, states: FloatArray) -> BatchGreedy:
+        """Greedy actions at many states at once (one-dimensional actions: algorithm 9 with
+        every stage batched across the states; otherwise one state at a time)."""
+        states = _rows(states, len(self.state_low), "states")
+        if len(self.action_low) != 1 or len(states) == 1:
+            found = [self.greedy(s) for s in states]
+            return BatchGreedy(
+                np.array([g.action for g in found]),
+                np.array([g.value for g in found]),
+                sum(g.evaluations for g in found),
+            )
+        scaled_states = (states - self.state_low) / self.span[: len(self.state_low)]
+        action_low, action_span = self.action_low[0], self.span[-1]
+
+        def value_of(indices: IntArray, actions: FloatArray) -> FloatArray:
+            queries = np.hstack([scaled_states[indices], (actions - action_low) / action_span])
+            return self._predict_scaled(queries)[0].values
+
+        low, high = float(self.action_low[0]), float(self.action_high[0])
+        return greedy_actions_batch(value_of, len(states), low, high, self.params.search)
+
+    # ---- training (algorithm 8) ---------------------------------------------------------
+    def update(
+        self,
+        state: FloatArray,
+        action: FloatArray,
+        reward: float,
+        next_state: FloatArray,
+        terminal: bool,
+    ) -> Update:
+        """One Q-learning backup: store (s, a) with q_new and smooth its neighbours."""
+        if not np.isfinite(reward):
+            raise ValueError(f"reward must be finite, got {reward}")
+        self.observe_reward(float(reward))
+        q_next = 0.0 if terminal else self.greedy(next_state).value
+        query = self.scale(state, action)
+        prediction, near = self._predict_scaled(query)
+        q_old = float(prediction.values[0])
+        q_new = q_old + self.params.alpha * (reward + self.params.gamma * q_next - q_old)
+        if self.params.smoothing:
+            self._smooth(near, q_new)
+        self._insert(query[0], q_new)
+        return Update(q_new, q_old, q_next)
+
+    def add_point(self, state: FloatArray, action: FloatArray, value: float) -> None:
+        """Store a point with a given value (show-and-tell marks, loaded experience)."""
+        if not np.isfinite(value):
+            raise ValueError(f"value must be finite, got {value}")
+        self._insert(self.scale(state, action)[0], float(value))
+
+    def _smooth(self, near: Neighbourhood, q_new: float) -> None:
+        """Algorithm 8 lines 7-8: q_i += alpha * kappa_i * (q_new - q_i), own LWR weights."""
+        used = near.mask[0]
+        indices = near.indices[0][used]
+        step = self.params.alpha * near.weights[0][used]
+        self.values[indices] += step * (q_new - self.values[indices])
+
+    def _insert(self, scaled_point: FloatArray, value: float) -> None:
+        index = self.tree.insert(scaled_point)
+        if index >= len(self.values):
+            self.values = np.concatenate([self.values, np.zeros(len(self.values))])
+        self.values[index] = value
+        self.insertions_since_bandwidth += 1
+        if (
+            self.params.auto_bandwidth
+            and self.insertions_since_bandwidth >= self.params.bandwidth_every
+        ):
+            self.refresh_bandwidths()
+
+    # ---- automatic bandwidth (4.7.2) ----------------------------------------------------
+    def refresh_bandwidths(self) -> int:
+        """Re-estimate the bandwidth of every leaf touched since the last estimate; returns
+        how many leaves were estimated."""
+        self.insertions_since_bandwidth = 0
+        for leaf in self.tree.retired_leaves():  # split leaves: their points moved on
+            self.leaf_bandwidth.pop(int(leaf), None)
+        estimated = 0
+        for leaf in self.tree.touched_leaves():
+            members = np.asarray(self.tree.leaf_points(leaf))
+            if len(members) <= self.params.k:
+                continue
+            self.leaf_bandwidth[int(leaf)] = self._leaf_bandwidth(members)
+            estimated += 1
+        return estimated
+
+    def _leaf_bandwidth(self, members: IntArray) -> float:
+        """LOOCV bandwidth for one leaf's points, predicted from their neighbourhoods."""
+        points = self.tree.points
+        around = self.tree.query(points[members], self.params.k + 1).indices
+        pool = np.unique(np.concatenate([members, around[around >= 0]]))
+        evaluate = np.isin(pool, members)
+        return select_bandwidth(
+            points[pool],
+            self.values[pool],
+            self.params.k,
+            self.params.bandwidth_range,
+            evaluate=evaluate,
+        )
+
+    # ---- persistence --------------------------------------------------------------------
+    def save(self, path: str | Path) -> None:
+        """Write the whole approximator to one .npz (no pickle)."""
+        arrays = {f"tree_{name}": value for name, value in self.tree.to_arrays().items()}
+        leaves = np.array(sorted(self.leaf_bandwidth), dtype=np.int64)
+        meta = {
+            "params": {**asdict(self.params), "search": asdict(self.params.search)},
+            "reward_range": self.reward_range,
+            "insertions_since_bandwidth": self.insertions_since_bandwidth,
+            "predictions": self.predictions,
+            "confident": self.confident,
+        }
+        np.savez(
+            path,
+            meta=np.array(json.dumps(meta)),
+            values=self.values[: len(self.tree)],
+            bounds=np.stack(
+                [
+                    np.concatenate([self.state_low, self.action_low]),
+                    np.concatenate([self.state_high, self.action_high]),
+                ]
+            ),
+            state_dims=np.array(len(self.state_low)),
+            leaf_ids=leaves,
+            leaf_bandwidths=np.array([self.leaf_bandwidth[int(i)] for i in leaves]),
+            **arrays,
+        )
+
+    @classmethod
+    def load(cls, path: str | Path) -> Hedger:
+        """Read an approximator written by save; it predicts exactly what the saved one did."""
+        with np.load(path, allow_pickle=False) as data:
+            meta = json.loads(str(data["meta"]))
+            params_dict = meta["params"]
+            params_dict["search"] = SearchParams(**params_dict["search"])
+            for key in ("bandwidth_range", "reward_bounds"):
+                if params_dict[key] is not None:
+                    params_dict[key] = tuple(params_dict[key])
+            ds = int(data["state_dims"])
+            low, high = data["bounds"]
+            hedger = cls(low[:ds], high[:ds], low[ds:], high[ds:], HedgerParams(**params_dict))
+            tree_arrays = {k[5:]: data[k] for k in data.files if k.startswith("tree_")}
+            hedger.tree = KDTree.from_arrays(tree_arrays)
+            values = data["values"]
+            hedger.values = np.zeros(max(1024, 2 * len(values)))
+            hedger.values[: len(values)] = values
+            hedger.leaf_bandwidth = dict(
+                zip(data["leaf_ids"].tolist(), data["leaf_bandwidths"].tolist(), strict=True)
+            )
+        rr = meta["reward_range"]
+        hedger.reward_range = None if rr is None else tuple(rr)
+        hedger.insertions_since_bandwidth = meta["insertions_since_bandwidth"]
+        hedger.predictions, hedger.confident = meta["predictions"], meta["confident"]
+        return hedger
+
+
+def _bounds(low: FloatArray, high: FloatArray, name: str) -> tuple[FloatArray, FloatArray]:
+    low = np.atleast_1d(np.asarray(low, dtype=float))
+    high = np.atleast_1d(np.asarray(high, dtype=float))
+    if low.shape != high.shape or low.ndim != 1:
+        raise ValueError(f"{name} bounds must be two equal-length vectors, got {low} and {high}")
+    if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high)) and np.all(low <= high)):
+        raise ValueError(f"{name} bounds must be finite with low <= high, got {low} and {high}")
+    return low, high
+
+
+def _rows(values: FloatArray, width: int, name: str) -> FloatArray:
+    """Values as a finite (m, width) float array, a single vector becoming one row."""
+    try:
+        array = np.asarray(values, dtype=float)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"{name} must be numbers, got {values!r}") from error
+    if array.ndim <= 1:
+        array = array.reshape(1, -1)
+    if array.ndim != 2 or array.shape[1] != width:
+        raise ValueError(f"{name} must have {width} columns, got shape {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{name} must be finite, got {array.tolist()}")
+    return array

@@ -1,0 +1,176 @@
+"""JAQL: two-phase learning from demonstrations and reinforcement (Smart 2002, chapter 5).
+
+Phase one: a supplied policy or a person drives and the learner only watches (5.4.1). Phase
+two: the learner drives greedily with epsilon-greedy Gaussian exploration; where its value
+function "does not know" the current state, the supplied policy acts instead (5.4.2). The
+reverse experience cache (5.5.2) stacks experiences and backs them up last-first from every
+non-zero reward and at the end of each episode; show-and-tell marks (5.5.3) put rewarded
+points into the value function before learning.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from enum import IntEnum, StrEnum
+from typing import Any, NamedTuple, Protocol
+
+import numpy as np
+
+from learner.types import FloatArray
+
+
+class ValueFunction(Protocol):
+    """What JAQL needs of an approximator: HEDGER and the baselines all provide it."""
+
+    def predict(self, states: FloatArray, actions: FloatArray) -> Any: ...
+
+    def greedy_many(self, states: FloatArray) -> Any: ...
+
+    def update(
+        self,
+        state: FloatArray,
+        action: FloatArray,
+        reward: float,
+        next_state: FloatArray,
+        terminal: bool,
+    ) -> Any: ...
+
+    def add_point(self, state: FloatArray, action: FloatArray, value: float) -> None: ...
+
+    def observe_reward(self, reward: float) -> None: ...
+
+
+class Actor(StrEnum):
+    """Who chose an action (every step records it)."""
+
+    HUMAN = "human"
+    SUPPLIED = "supplied policy"
+    LEARNER = "learner"
+    EXPLORATION = "exploration"
+    FALLBACK = "fallback"  # the supplied policy, because the learner did not know
+
+
+class Phase(IntEnum):
+    ONE = 1  # the demonstrator drives, the learner watches
+    TWO = 2  # the learner drives
+
+
+@dataclass(frozen=True)
+class JaqlParams:
+    """Action selection and the learning extras of chapter 5."""
+
+    epsilon: float = 0.2  # probability of an exploratory action in phase two (7.3, 7.4)
+    sigma: float = 0.03  # [action units] std of the Gaussian added to the greedy action
+    reverse_cache: bool = True  # back up experiences last-first (5.5.2)
+    fallback: bool = True  # the supplied policy acts where the learner does not know (5.4.2)
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.epsilon <= 1:
+            raise ValueError(f"epsilon must be in [0, 1], got {self.epsilon}")
+        if self.sigma < 0:
+            raise ValueError(f"sigma must be >= 0 (action units), got {self.sigma}")
+
+
+class Experience(NamedTuple):
+    """One step, (o_t, a_t, r_{t+1}, o_{t+1}), and whether it ended the episode."""
+
+    observation: FloatArray
+    action: FloatArray
+    reward: float
+    next_observation: FloatArray
+    terminal: bool  # the episode terminated (no bootstrap); truncation is not terminal
+
+
+class Decision(NamedTuple):
+    action: FloatArray
+    actor: Actor
+
+
+Policy = Callable[[FloatArray], FloatArray]
+
+
+@dataclass
+class JaqlAgent:
+    """Learns a value function from watched and own experience, and acts with it."""
+
+    value_function: ValueFunction
+    action_low: FloatArray
+    action_high: FloatArray
+    rng: np.random.Generator
+    params: JaqlParams = field(default_factory=JaqlParams)
+    supplied_policy: Policy | None = None  # consulted in phase two where the learner is unsure
+    cache: list[Experience] = field(default_factory=list)
+    backups: int = 0  # experiences learned from so far
+
+    def __post_init__(self) -> None:
+        self.action_low = np.atleast_1d(np.asarray(self.action_low, dtype=float))
+        self.action_high = np.atleast_1d(np.asarray(self.action_high, dtype=float))
+
+    # ---- acting -------------------------------------------------------------------------
+    def greedy(self, observation: FloatArray) -> tuple[FloatArray, bool]:
+        """The greedy action and whether the learner knows its value (a confident answer)."""
+        found = self.value_function.greedy_many(np.asarray(observation, dtype=float)[None, :])
+        action = found.actions[0]
+        prediction = self.value_function.predict(observation[None, :], action[None, :])
+        return action, bool(prediction.source[0] == 0)  # Source.LWR: a confident prediction
+
+    def decide(self, observation: FloatArray) -> Decision:
+        """Phase two's choice: fallback where unsure, else epsilon-greedy with noise."""
+        action, knows = self.greedy(observation)
+        if not knows and self.params.fallback and self.supplied_policy is not None:
+            return Decision(self._clip(self.supplied_policy(observation)), Actor.FALLBACK)
+        if self.rng.random() < self.params.epsilon:
+            noisy = action + self.rng.normal(0.0, self.params.sigma, size=action.shape)
+            return Decision(self._clip(noisy), Actor.EXPLORATION)
+        return Decision(action, Actor.LEARNER)
+
+    def _clip(self, action: FloatArray) -> FloatArray:
+        return np.clip(
+            np.asarray(action, dtype=float).reshape(-1), self.action_low, self.action_high
+        )
+
+    # ---- learning -----------------------------------------------------------------------
+    def observe(self, experience: Experience) -> int:
+        """Learn from one step; with the reverse cache, stack it and back up the stack from
+        a non-zero reward. Returns how many backups were done now."""
+        if not self.params.reverse_cache:
+            self._backup(experience)
+            return 1
+        self.cache.append(experience)
+        return self.flush() if experience.reward != 0 else 0
+
+    def end_episode(self) -> int:
+        """Back up whatever the cache still holds (the episode is over)."""
+        return self.flush()
+
+    def flush(self) -> int:
+        """Back up the stacked experiences, newest first, and empty the stack."""
+        count = len(self.cache)
+        while self.cache:
+            self._backup(self.cache.pop())
+        return count
+
+    def _backup(self, e: Experience) -> None:
+        self.value_function.update(
+            e.observation, e.action, e.reward, e.next_observation, e.terminal
+        )
+        self.backups += 1
+
+    # ---- show-and-tell (5.5.3) ----------------------------------------------------------
+    def show_and_tell(self, observations: FloatArray, reward: float, actions_per_mark: int) -> int:
+        """Put marked observations, each with random actions and the given reward, into the
+        value function as terminal experiences; returns the points added."""
+        if actions_per_mark < 1:
+            raise ValueError(f"actions_per_mark must be >= 1, got {actions_per_mark}")
+        if not np.isfinite(reward):
+            raise ValueError(f"a mark's reward must be finite, got {reward}")
+        self.value_function.observe_reward(reward)  # marks widen the reward bounds
+        added = 0
+        for observation in np.atleast_2d(np.asarray(observations, dtype=float)):
+            for _ in range(actions_per_mark):
+                action = self.rng.uniform(self.action_low, self.action_high)
+                # A terminal experience's target is its reward: store that, not alpha * r.
+                self.value_function.add_point(observation, action, reward)
+                added += 1
+        return added

@@ -1,0 +1,213 @@
+"""HEDGER prediction and training (algorithms 7-8) against hand computations and lstsq."""
+
+import numpy as np
+import pytest
+
+from learner.hedger import Hedger, HedgerParams, Reason, Source
+from learner.lwr import gaussian_kernel
+
+UNIT = ([0.0, 0.0], [1.0, 1.0], [0.0], [1.0])  # 2-D state, 1-D action, all in [0, 1]
+
+
+def filled(params: HedgerParams, value_of, n_side: int = 9) -> Hedger:
+    """A HEDGER whose store holds a regular grid over the unit cube with given values."""
+    hedger = Hedger(*UNIT, params)
+    axis = np.linspace(0.0, 1.0, n_side)
+    grid = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(-1, 3)
+    for point in grid:
+        hedger.add_point(point[:2], point[2:], value_of(point))
+    return hedger
+
+
+def linear(point):
+    return 0.5 + 2.0 * point[0] - 1.0 * point[1] + 0.5 * point[2]
+
+
+FIXED = HedgerParams(auto_bandwidth=False, bandwidth=0.3, reward_bounds=(-10.0, 10.0), k=8)
+
+
+def test_empty_store_answers_the_default():
+    hedger = Hedger(*UNIT, HedgerParams(default_q=0.0))
+    prediction = hedger.predict([[0.5, 0.5]], [[0.5]])
+    assert prediction.values.tolist() == [0.0]
+    assert prediction.source.tolist() == [Source.DEFAULT]
+    assert prediction.reason.tolist() == [Reason.TOO_FEW_POINTS]
+
+
+def test_lwr_is_exact_on_linear_values_inside_the_data():
+    hedger = filled(FIXED, linear)
+    rng = np.random.default_rng(0)
+    queries = rng.uniform(0.1, 0.9, size=(50, 3))
+    prediction = hedger.predict(queries[:, :2], queries[:, 2:])
+    confident = prediction.source == Source.LWR
+    assert confident.mean() > 0.9
+    np.testing.assert_allclose(
+        prediction.values[confident], [linear(q) for q in queries[confident]], atol=1e-8
+    )
+    assert hedger.confident_share == pytest.approx(confident.mean())
+
+
+def test_far_query_is_unsure_and_lwa_or_default_answers():
+    # Data only in the lower corner: a query at the far corner has no k points in radius.
+    lwa = Hedger(*UNIT, FIXED)
+    default = Hedger(*UNIT, HedgerParams(**{**FIXED.__dict__, "use_lwa": False}))
+    for h in (lwa, default):
+        for point in np.random.default_rng(1).uniform(0, 0.3, size=(60, 3)):
+            h.add_point(point[:2], point[2:], 1.0)
+    near_edge = np.array([[0.5, 0.5, 0.5]])
+    a = lwa.predict(near_edge[:, :2], near_edge[:, 2:])
+    b = default.predict(near_edge[:, :2], near_edge[:, 2:])
+    assert a.reason[0] != Reason.CONFIDENT and b.reason[0] == a.reason[0]
+    assert b.source[0] == Source.DEFAULT and b.values[0] == 0.0
+    if a.source[0] == Source.LWA:
+        assert a.values[0] == pytest.approx(1.0)  # an average of ones
+
+
+def test_outside_hull_is_refused_and_the_switch_turns_the_check_off():
+    # Points on a plane (action fixed at 0.5): a query off the plane is outside their hull.
+    params = HedgerParams(auto_bandwidth=False, bandwidth=1.0, reward_bounds=(-10, 10), k=8)
+    hedger = Hedger(*UNIT, params)
+    for s in np.random.default_rng(2).uniform(0.3, 0.7, size=(40, 2)):
+        hedger.add_point(s, [0.5], 1.0)
+    off_plane = hedger.predict([[0.5, 0.5]], [[0.95]])
+    assert off_plane.reason[0] == Reason.OUTSIDE_HULL
+    no_hull = Hedger(*UNIT, HedgerParams(**{**params.__dict__, "use_hull": False}))
+    no_hull.tree, no_hull.values = hedger.tree, hedger.values
+    assert no_hull.predict([[0.5, 0.5]], [[0.95]]).reason[0] != Reason.OUTSIDE_HULL
+
+
+def test_all_negative_rewards_keep_true_values_inside_the_bounds():
+    # Line-car: every reward is negative, so every true Q is negative; Q_max must be 0.
+    params = HedgerParams(auto_bandwidth=False, bandwidth=0.3, k=8, gamma=0.99)
+    hedger = filled(params, lambda p: -3.0 - p[0])
+    hedger.observe_reward(-0.1)
+    hedger.observe_reward(-0.02)
+    q_min, q_max = hedger.q_bounds()
+    assert q_max == 0.0 and q_min == pytest.approx(-0.1 / (1 - 0.99))
+    prediction = hedger.predict([[0.5, 0.5]], [[0.5]])
+    assert prediction.reason[0] == Reason.CONFIDENT
+    assert prediction.values[0] == pytest.approx(-3.5)
+
+
+def test_n_step_bound_is_the_finite_geometric_sum():
+    hedger = Hedger(*UNIT, HedgerParams(gamma=0.9, horizon=3, reward_bounds=(-1.0, 2.0)))
+    total = 1 + 0.9 + 0.81 + 0.729
+    assert hedger.q_bounds() == pytest.approx((-1.0 * total, 2.0 * total))
+
+
+def test_default_outside_declared_bounds_is_refused():
+    with pytest.raises(ValueError, match="default_q"):
+        Hedger(*UNIT, HedgerParams(reward_bounds=(1.0, 2.0), default_q=-5.0))
+
+
+def test_first_update_stores_alpha_times_reward_and_terminal_does_not_bootstrap():
+    hedger = Hedger(*UNIT, HedgerParams(alpha=0.2, auto_bandwidth=False))
+    step = hedger.update([0.5, 0.5], [0.5], 1.0, [0.6, 0.6], terminal=True)
+    assert (step.q_old, step.q_next, step.q_new) == (0.0, 0.0, pytest.approx(0.2))
+    assert len(hedger) == 1 and hedger.values[0] == pytest.approx(0.2)
+
+
+def test_update_bootstraps_from_the_greedy_next_value():
+    hedger = filled(FIXED, linear)
+    step = hedger.update([0.4, 0.4], [0.4], 0.5, [0.5, 0.5], terminal=False)
+    best = hedger.greedy([0.5, 0.5])
+    # The greedy value of a linear Q increasing in the action is at action 1 (or its LWA).
+    assert step.q_next == pytest.approx(best.value, abs=1e-6)
+    expected = step.q_old + 0.2 * (0.5 + 0.99 * step.q_next - step.q_old)
+    assert step.q_new == pytest.approx(expected)
+
+
+def test_region_smoothing_moves_each_neighbour_by_alpha_times_its_own_weight():
+    params = HedgerParams(auto_bandwidth=False, bandwidth=0.3, k=8, reward_bounds=(-5, 5))
+    hedger = filled(params, linear, n_side=5)
+    before = hedger.values[: len(hedger)].copy()
+    query = np.array([[0.5, 0.5, 0.5]])
+    near = hedger._neighbourhood(query)
+    step = hedger.update(query[0, :2], query[0, 2:], 0.0, [0.5, 0.5], terminal=True)
+    used = near.indices[0][near.mask[0]]
+    distances = np.linalg.norm(hedger.tree.points[used] - query[0], axis=1)
+    weights = gaussian_kernel(distances, 0.3)
+    expected = before[used] + 0.2 * weights * (step.q_new - before[used])
+    np.testing.assert_allclose(hedger.values[used], expected)
+    untouched = np.setdiff1d(np.arange(len(before)), used)
+    np.testing.assert_array_equal(hedger.values[untouched], before[untouched])
+    no_smoothing = filled(HedgerParams(**{**params.__dict__, "smoothing": False}), linear, 5)
+    no_smoothing.update(query[0, :2], query[0, 2:], 0.0, [0.5, 0.5], terminal=True)
+    np.testing.assert_array_equal(no_smoothing.values[: len(before)], before)
+
+
+def test_save_and_load_predict_exactly_the_same(tmp_path):
+    hedger = filled(HedgerParams(reward_bounds=(-5, 5), bandwidth_every=50, k=8), linear, 6)
+    hedger.refresh_bandwidths()
+    path = tmp_path / "hedger.npz"
+    hedger.save(path)
+    loaded = Hedger.load(path)
+    queries = np.random.default_rng(3).uniform(0, 1, size=(200, 3))
+    a = hedger.predict(queries[:, :2], queries[:, 2:])
+    b = loaded.predict(queries[:, :2], queries[:, 2:])
+    np.testing.assert_array_equal(a.values, b.values)
+    np.testing.assert_array_equal(a.source, b.source)
+    assert loaded.leaf_bandwidth == hedger.leaf_bandwidth
+
+
+def test_automatic_bandwidths_are_per_leaf_and_inside_the_search_range():
+    hedger = filled(HedgerParams(reward_bounds=(-5, 5), bag_size=16, k=8), linear, 7)
+    hedger.refresh_bandwidths()
+    assert len(hedger.leaf_bandwidth) >= 2
+    low, high = hedger.params.bandwidth_range
+    assert all(low <= h <= high for h in hedger.leaf_bandwidth.values())
+
+
+@pytest.mark.parametrize(
+    ("states", "actions"),
+    [
+        ([[0.5, np.nan]], [[0.5]]),
+        ([[0.5, 0.5, 0.5]], [[0.5]]),
+        ([[0.5, 0.5]], [[0.5, 0.1]]),
+        ([[0.5, 0.5], [0.1, 0.1]], [[0.5]]),
+    ],
+)
+def test_bad_queries_raise(states, actions):
+    with pytest.raises(ValueError):
+        Hedger(*UNIT).predict(states, actions)
+
+
+def test_bad_parameters_raise():
+    with pytest.raises(ValueError, match="kappa"):
+        HedgerParams(kappa=1.5)
+    with pytest.raises(ValueError, match="k = 3"):
+        Hedger(*UNIT, HedgerParams(k=3))
+
+
+def test_few_query_path_agrees_with_the_batched_code():
+    # HEDGER answers up to FEW_QUERIES queries with one LAPACK QR each, more in one batch.
+    from learner.hedger import FEW_QUERIES
+
+    hedger = filled(FIXED, lambda p: np.sin(3 * p[0]) + p[1] * p[2], n_side=8)
+    queries = np.random.default_rng(5).uniform(0.05, 0.95, size=(4 * FEW_QUERIES, 3))
+    together = hedger.predict(queries[:, :2], queries[:, 2:])
+    one_by_one = [hedger.predict(q[None, :2], q[None, 2:]) for q in queries]
+    np.testing.assert_allclose(together.values, [p.values[0] for p in one_by_one], atol=1e-10)
+    np.testing.assert_array_equal(together.reason, [p.reason[0] for p in one_by_one])
+    assert (together.source == Source.LWR).sum() > len(queries) // 2
+
+
+def test_greedy_search_pool_answers_exactly_what_the_tree_answers(monkeypatch):
+    import learner.hedger as hedger_module
+
+    hedger = filled(FIXED, lambda p: np.sin(3 * p[0]) - (p[2] - 0.4 * p[1]) ** 2, n_side=9)
+    states = np.random.default_rng(6).uniform(0, 1, size=(25, 2))
+    pooled = [hedger.greedy(s) for s in states]
+    with monkeypatch.context() as patch:  # a pool that never answers: the tree does
+        patch.setattr(hedger_module.Hedger, "_pooled_query", lambda self, q: None)
+        direct = [hedger.greedy(s) for s in states]
+    for a, b in zip(pooled, direct, strict=True):
+        assert a.action[0] == b.action[0] and a.value == b.value
+    centre = np.array([0.5, 0.5, 0.5])
+    pool = hedger_module.NeighbourPool(hedger.tree, centre, 40)
+    for q in centre + np.random.default_rng(7).uniform(-0.05, 0.05, size=(50, 3)):
+        found = pool.query(q, 8)
+        if found is not None:
+            truth = hedger.tree.query(q[None, :], 8)
+            np.testing.assert_array_equal(found.indices, truth.indices)
+            np.testing.assert_array_equal(found.distances, truth.distances)
