@@ -4,18 +4,28 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
+from learner.baselines import (
+    Cmac,
+    CmacParams,
+    LocallyWeightedAverage,
+    LwaParams,
+    TabularParams,
+    TabularQ,
+)
 from learner.experiments.benches import Bench
 from learner.experiments.evaluation import summarize
 from learner.experiments.runner import evaluate_greedy, run_learning_episode
 from learner.experiments.statistics import curve_summary, plot_curves, print_curve
 from learner.hedger import Hedger, HedgerParams
-from learner.jaql import JaqlAgent, JaqlParams, Phase
+from learner.jaql import JaqlAgent, JaqlParams, Phase, ValueFunction
 from sim.mountain_car import DEMONSTRATION_START, EVALUATION_STARTS, MountainCarEnv
 from sim.policies.mountain_car import EnergyPumpingDriver
 
@@ -43,7 +53,57 @@ def make_hedger(env: MountainCarEnv, protocol: MountainCarProtocol, **overrides:
     return Hedger(space.low, space.high, actions.low, actions.high, params)
 
 
-def evaluate(value_function: Hedger, protocol: MountainCarProtocol) -> dict[str, float]:
+class ActionPenalty(gym.Wrapper):
+    """Figure 7.2's action-penalty reward for training: -1 a step, -2 on hitting the left
+    wall, 0 on reaching the goal. A gymnasium.Wrapper rather than a RewardWrapper, whose
+    reward() hook sees only the reward: a goal reached at full speed pays 0, the same as an
+    ordinary step, so the step's terminated flag and info["hit_wall"] are needed."""
+
+    def __init__(
+        self, env: gym.Env, step: float = -1.0, wall: float = -2.0, goal: float = 0.0
+    ) -> None:
+        super().__init__(env)
+        self.rewards = (step, wall, goal)
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        observation, _, terminated, truncated, info = self.env.step(action)
+        step, wall, goal = self.rewards
+        reward = goal if terminated else wall if info.get("hit_wall", False) else step
+        return observation, reward, terminated, truncated, info
+
+
+BASELINES: dict[str, tuple[Callable[..., ValueFunction], Callable[..., Any]]] = {
+    # name: (approximator, its parameters); both take the protocol's alpha and gamma
+    "tabular": (TabularQ, TabularParams),  # 100 buckets per variable (7.1 footnote)
+    "cmac": (Cmac, CmacParams),  # figure 7.1
+    "cmac-penalty": (Cmac, CmacParams),  # figure 7.2: trained on ActionPenalty rewards
+    "lwa": (LocallyWeightedAverage, LwaParams),  # figure 7.3
+}
+
+TRAINING_REWARDS: dict[str, Callable[[gym.Env], gym.Env]] = {"cmac-penalty": ActionPenalty}
+"""Learners trained on another reward; evaluation always scores with the task's own."""
+
+
+def make_value_function(
+    learner: str, env: MountainCarEnv, protocol: MountainCarProtocol
+) -> ValueFunction:
+    """The approximator a learner name stands for: a HEDGER variant or a baseline (7.1)."""
+    if learner in LEARNERS:
+        return make_hedger(env, protocol, **LEARNERS[learner])
+    if learner not in BASELINES:
+        raise ValueError(f"unknown learner {learner!r}; choose one of {sorted(ALL_LEARNERS)}")
+    approximator, params = BASELINES[learner]
+    space, actions = env.observation_space, env.action_space
+    return approximator(
+        space.low,
+        space.high,
+        actions.low,
+        actions.high,
+        params(alpha=protocol.alpha, gamma=protocol.gamma),
+    )
+
+
+def evaluate(value_function: ValueFunction, protocol: MountainCarProtocol) -> dict[str, float]:
     """Greedy runs from the 100 grid starts: reward, steps, success %, non-default %."""
     starts = [{"state": s} for s in EVALUATION_STARTS]
     found = evaluate_greedy(
@@ -68,7 +128,8 @@ def run_seed(
     rng = np.random.default_rng(seed)
     env = MountainCarEnv(max_steps=protocol.max_steps)
     env.reset(seed=seed)
-    value_function = make_hedger(env, protocol, **LEARNERS[learner])
+    value_function = make_value_function(learner, env, protocol)
+    training_env = TRAINING_REWARDS.get(learner, lambda plain: plain)(env)
     # Mountain-car's demonstrations were recorded runs: no fallback to the demonstrator.
     agent = JaqlAgent(
         value_function,
@@ -80,7 +141,7 @@ def run_seed(
     driver = EnergyPumpingDriver(np.random.default_rng(seed + 10_000))
     for _ in range(protocol.demonstrations):
         run_learning_episode(
-            env,
+            training_env,
             agent,
             Phase.ONE,
             protocol.max_steps,
@@ -89,7 +150,7 @@ def run_seed(
         )
     curve = [{"runs": 0, **evaluate(value_function, protocol)}]
     for run in range(1, protocol.runs + 1):
-        run_learning_episode(env, agent, Phase.TWO, protocol.max_steps)
+        run_learning_episode(training_env, agent, Phase.TWO, protocol.max_steps)
         if run % protocol.evaluate_every == 0:
             curve.append({"runs": run, **evaluate(value_function, protocol)})
             if progress:
@@ -106,10 +167,13 @@ def run_seed(
 LEARNERS: dict[str, dict[str, Any]] = {
     "hedger": {},  # every feature on, LWA for unsure predictions (7.1)
 }
+"""HEDGER variants: overrides of HedgerParams."""
+
+ALL_LEARNERS = {**LEARNERS, **BASELINES}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--learner", choices=sorted(LEARNERS), default="hedger")
+    parser.add_argument("--learner", choices=sorted(ALL_LEARNERS), default="hedger")
     parser.add_argument("--runs", type=int, default=500, help="phase-two training runs")
     parser.add_argument("--seeds", type=int, default=10, help="independent experiments")
     parser.add_argument("--workers", type=int, default=2, help="processes running seeds")
