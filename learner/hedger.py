@@ -100,6 +100,8 @@ class HedgerParams:
     smoothing: bool = True  # region smoothing of the neighbours (algorithm 8 lines 7-8)
     auto_bandwidth: bool = True  # per-leaf LOOCV bandwidth (4.7.2)
     reward_bounds: tuple[float, float] | None = None  # declared (r_min, r_max), else observed
+    input_weights: tuple[float, ...] | None = None  # distance weight per input after scaling
+    # to [0, 1] (4.5.2); None: all 1
     horizon: int | None = None  # most steps in an episode: the n-step bound of 4.6.4
     search: SearchParams = field(default_factory=SearchParams)
 
@@ -173,6 +175,13 @@ class Hedger:
         self.low = np.concatenate([self.state_low, self.action_low])
         self.span = np.concatenate([self.state_high, self.action_high]) - self.low
         self.span[self.span == 0] = 1.0  # a fixed dimension adds no distance
+        if self.params.input_weights is not None:  # 4.5.2's per-dimension weights w_i
+            if len(self.params.input_weights) != len(self.span):
+                raise ValueError(
+                    f"input_weights has {len(self.params.input_weights)} entries for "
+                    f"{len(self.span)} inputs (state then action); give one per input"
+                )
+            self.span = self.span / np.asarray(self.params.input_weights, dtype=float)
         self.dims = len(self.low)
         if self.params.k < self.dims + 2:
             raise ValueError(
@@ -534,7 +543,7 @@ class Hedger:
             meta = json.loads(str(data["meta"]))
             params_dict = meta["params"]
             params_dict["search"] = SearchParams(**params_dict["search"])
-            for key in ("bandwidth_range", "reward_bounds"):
+            for key in ("bandwidth_range", "reward_bounds", "input_weights"):
                 if params_dict[key] is not None:
                     params_dict[key] = tuple(params_dict[key])
             ds = int(data["state_dims"])
