@@ -165,7 +165,12 @@ def run_seed(
 
 
 LEARNERS: dict[str, dict[str, Any]] = {
-    "hedger": {},  # every feature on, LWA for unsure predictions (7.1)
+    # Every feature on, LWA for unsure predictions (7.1). Distances along the action count
+    # three times (4.5.2's per-dimension weights): one step's action changes mountain-car's
+    # value very little, and with equal weights the local fits and region smoothing blur it
+    # away (30 runs, seed 0: 25 % success with equal weights and a fixed bandwidth, 73 % with
+    # equal weights, 91 % with the action weighted 3; weight 2: 69 %, weight 5: 81 %).
+    "hedger": {"input_weights": (1.0, 1.0, 3.0)},
 }
 """HEDGER variants: overrides of HedgerParams."""
 
