@@ -211,3 +211,49 @@ def test_greedy_search_pool_answers_exactly_what_the_tree_answers(monkeypatch):
             truth = hedger.tree.query(q[None, :], 8)
             np.testing.assert_array_equal(found.indices, truth.indices)
             np.testing.assert_array_equal(found.distances, truth.distances)
+
+
+def schaal_atkeson(x, y):
+    """Section 4.5.1's test function: two ridges and a bump."""
+    return np.maximum.reduce(
+        [np.exp(-10 * x**2), np.exp(-50 * y**2), 1.25 * np.exp(-5 * (x**2 + y**2))]
+    )
+
+
+def grid_error(params: HedgerParams, points, values, refresh: bool) -> float:
+    """Test MSE on the 50 x 50 grid of a HEDGER holding the points (x as state, y as action)."""
+    hedger = Hedger([-1.0], [1.0], [-1.0], [1.0], params)
+    for point, value in zip(points, values, strict=True):
+        hedger.add_point(point[:1], point[1:], float(value))
+    if refresh:
+        hedger.refresh_bandwidths()
+    axis = np.linspace(-1, 1, 50)
+    grid = np.array([[a, b] for a in axis for b in axis])
+    predicted = hedger.predict(grid[:, :1], grid[:, 1:]).values
+    return float(np.mean((predicted - schaal_atkeson(grid[:, 0], grid[:, 1])) ** 2))
+
+
+@pytest.mark.slow
+def test_per_leaf_bandwidths_match_the_best_single_bandwidth_in_hindsight():
+    # 500 uniform points with noise (sigma 0.1); the per-leaf LOOCV bandwidths of 4.7.2 against
+    # 24 fixed bandwidths chosen in hindsight, over four seeds (the mean ratio is the claim;
+    # single seeds range 0.98 to 1.11).
+    base = dict(k=20, kappa=1e-2, reward_bounds=(-0.02, 0.02), bag_size=64)
+    ratios = []
+    for seed in range(4):
+        rng = np.random.default_rng(seed)
+        points = rng.uniform(-1, 1, size=(500, 2))
+        values = schaal_atkeson(points[:, 0], points[:, 1]) + rng.normal(0, 0.1, 500)
+        auto = grid_error(HedgerParams(**base, bandwidth_range=(0.01, 2.0)), points, values, True)
+        fixed = {
+            h: grid_error(
+                HedgerParams(**base, auto_bandwidth=False, bandwidth=h), points, values, False
+            )
+            for h in np.geomspace(0.01, 2.0, 24)
+        }
+        best = min(fixed, key=fixed.get)
+        ratios.append(auto / fixed[best])
+        for wrong in (best / 10, best * 10):
+            off = HedgerParams(**base, auto_bandwidth=False, bandwidth=wrong)
+            assert auto < grid_error(off, points, values, False)
+    assert np.mean(ratios) <= 1.1 and max(ratios) < 1.25
