@@ -170,7 +170,8 @@ LEARNERS: dict[str, dict[str, Any]] = {
     # value very little, and with equal weights the local fits and region smoothing blur it
     # away (30 runs, seed 0: 25 % success with equal weights and a fixed bandwidth, 73 % with
     # equal weights, 91 % with the action weighted 3; weight 2: 69 %, weight 5: 81 %).
-    "hedger": {"input_weights": (1.0, 1.0, 3.0)},
+    # k = 15 rather than 10: seed 1 after 30 runs, 99 % against 67 %.
+    "hedger": {"input_weights": (1.0, 1.0, 3.0), "k": 15},
 }
 """HEDGER variants: overrides of HedgerParams."""
 
