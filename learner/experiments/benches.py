@@ -23,11 +23,20 @@ class Bench:
 
 def all_benches() -> list[Bench]:
     """Every bench, in the order ``jaql bench --help`` lists them."""
-    from learner.experiments import fixed_policies, mountain_car, robot_worlds, speed
+    from learner.experiments import (
+        fixed_policies,
+        line_car,
+        mountain_car,
+        robot_tasks,
+        robot_worlds,
+        speed,
+    )
 
     return [
         *fixed_policies.BENCHES,
         *robot_worlds.BENCHES,
         *speed.BENCHES,
         *mountain_car.BENCHES,
+        *line_car.BENCHES,
+        *robot_tasks.BENCHES,
     ]

@@ -1,0 +1,184 @@
+"""The line-car, corridor and obstacle experiments (Smart 2002, 7.2-7.4) on small budgets."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium import spaces
+
+from learner.experiments.benches import all_benches
+from learner.experiments.line_car import LineCarProtocol, run_seed, table_rows
+from learner.experiments.robot_tasks import (
+    LEARNERS,
+    corridor_protocol,
+    corridor_setup,
+    make_agent,
+    make_hedger,
+    obstacles_protocol,
+    obstacles_setup,
+    run_experiment,
+    summarize_curves,
+)
+from learner.experiments.runner import evaluate_greedy, run_learning_episode
+from learner.hedger import Hedger, HedgerParams
+from learner.jaql import Actor, JaqlAgent, JaqlParams, Phase
+from server.cli import main
+
+STAND_STILL = -10.0  # line-car: a = 0 from p = 1 for 200 steps pays -(1^2) * 0.05 * 200
+
+
+# ---- line-car (7.2) -------------------------------------------------------------------
+def test_line_car_learning_keeps_the_car_in_the_box():
+    curve = run_seed(2, LineCarProtocol(runs=3, evaluate_every=3))
+    before, after = curve[0], curve[-1]
+    # Greedy on an empty value function drives the car out of the box (the -50 exit) ...
+    assert before["steps"] < 200 and before["reward"] < -50
+    # ... after three runs it stays inside for all 200 steps, and does better than standing
+    # still at p = 1 (it moves towards the origin).
+    assert after["runs"] == 3 and after["steps"] == 200
+    assert STAND_STILL < after["reward"] < -1.4
+
+
+def test_line_car_bounds_are_three_sample_standard_deviations():
+    rows = dict((method, ours) for method, ours, _ in table_rows([-3.0, -4.0, -5.0], -1.42))
+    assert rows["JAQL"].split() == ["-4.00", "±", "3.00"]
+    assert float(rows["Optimal"]) == pytest.approx(-1.42)
+
+
+# ---- corridor (7.3) -------------------------------------------------------------------
+def test_corridor_phase_two_falls_back_on_the_example_policy_where_hedger_does_not_know():
+    protocol = corridor_protocol("policy", demonstrations=1, runs=1, evaluate_every=5)
+    result = run_experiment(0, protocol)
+    assert result.curve == []  # no evaluation within 1 + 1 runs
+    assert len(result.demonstration_steps) == 1
+    # One demonstration leaves HEDGER unsure almost everywhere: the example policy acts.
+    assert result.actors.get(Actor.FALLBACK.value, 0) > 0
+    assert Actor.SUPPLIED.value not in result.actors  # phase two: the learner is in charge
+
+
+def test_corridor_fallback_gives_the_supplied_action_on_an_empty_value_function():
+    protocol = corridor_protocol("policy")
+    setup = corridor_setup(0, protocol)
+    agent = make_agent(setup, make_hedger(setup, protocol), protocol, seed=0)
+    observation, _ = setup.env.reset(options={"evaluation": 1})
+    decision = agent.decide(observation)
+    assert decision.actor == Actor.FALLBACK
+    np.testing.assert_allclose(decision.action, setup.supplied_policy(observation))
+
+
+def test_joystick_corridor_has_no_fallback_policy():
+    setup = corridor_setup(0, corridor_protocol("demo"))
+    assert setup.supplied_policy is None
+    assert corridor_protocol("demo").demonstrations == 10
+    assert corridor_protocol("policy").demonstrations == 30
+
+
+# ---- obstacles (7.4) ------------------------------------------------------------------
+@pytest.mark.parametrize("n_obstacles", [0, 1, 2])
+def test_obstacle_hedger_covers_the_sentinels_and_has_enough_neighbours(n_obstacles):
+    protocol = obstacles_protocol(n_obstacles)
+    setup = obstacles_setup(0, protocol)
+    hedger = make_hedger(setup, protocol)
+    dims = 2 + 2 * n_obstacles + 1
+    assert hedger.params.k == max(10, dims + 2)
+    assert hedger.params.gamma == 0.9 and setup.supplied_policy is None
+    # An empty obstacle slot holds (detection range, pi/2); the goal heading spans
+    # [-pi/2, 3 pi/2), wrapping behind the robot.
+    sentinel = np.tile([setup.env.params.detection_range, np.pi / 2], n_obstacles)
+    assert np.all(hedger.state_low[2:] <= sentinel) and np.all(sentinel <= hedger.state_high[2:])
+    assert hedger.state_low[1] == pytest.approx(-np.pi / 2)
+    assert hedger.state_high[1] == pytest.approx(1.5 * np.pi)
+
+
+def test_curve_summary_skips_seeds_without_a_successful_run():
+    curves = [
+        [{"runs": 5, "phase": 1, "successes": 0, "success": 0.0, "steps": None, "non_default": 1}],
+        [{"runs": 5, "phase": 1, "successes": 2, "success": 20.0, "steps": 80.0, "non_default": 3}],
+        [{"runs": 5, "phase": 1, "successes": 4, "success": 40.0, "steps": 90.0, "non_default": 5}],
+    ]
+    (row,) = summarize_curves(curves)
+    assert row["successes"] == pytest.approx(2.0) and row["success"] == pytest.approx(20.0)
+    assert row["steps"] == pytest.approx(85.0) and row["steps_seeds"] == 2
+
+
+# ---- bad demonstrations ---------------------------------------------------------------
+class Walk(gym.Env):
+    """A point on [0, 1] moved 0.05 a per step; +1 and the end on reaching x >= 0.95."""
+
+    def __init__(self) -> None:
+        self.observation_space = spaces.Box(0.0, 1.0, (1,), dtype=np.float64)
+        self.action_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float64)
+        self.x, self.t = 0.5, 0
+
+    def reset(self, *, seed=None, options=None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        self.x, self.t = float((options or {}).get("state", 0.5)), 0
+        return np.array([self.x]), {}
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        push = float(np.clip(np.asarray(action, dtype=float).reshape(-1)[0], -1, 1))
+        self.x = float(np.clip(self.x + 0.05 * push, 0.0, 1.0))
+        self.t += 1
+        done = self.x >= 0.95
+        info = {"reached_goal": done}
+        return np.array([self.x]), float(done), done, (not done) and self.t >= 200, info
+
+
+class WrongWayFirst:
+    """Drives slowly the wrong way to the far wall, then to the goal: most steps are wrong."""
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self.rng = rng
+        self.begin_episode()
+
+    def begin_episode(self) -> None:
+        self.backwards = True
+        self.slow, self.fast = self.rng.uniform(0.2, 0.4), self.rng.uniform(0.5, 1.0)
+
+    def __call__(self, observation: np.ndarray) -> np.ndarray:
+        if observation[0] <= 0.05:
+            self.backwards = False
+        push = -self.slow if self.backwards else self.fast
+        return np.clip([push + self.rng.normal(0.0, 0.05)], -1.0, 1.0)
+
+
+def test_bad_demonstrations_still_teach_a_policy_better_than_the_demonstrator():
+    params = HedgerParams(gamma=0.9, reward_bounds=(0.0, 1.0), horizon=200, **LEARNERS["hedger"])
+    hedger = Hedger([0.0], [1.0], [-1.0], [1.0], params)
+    agent = JaqlAgent(hedger, [-1.0], [1.0], np.random.default_rng(0), JaqlParams())
+    demonstrator, env, start = WrongWayFirst(np.random.default_rng(1)), Walk(), {"state": 0.5}
+    shown = [
+        run_learning_episode(env, agent, Phase.ONE, 200, demonstrator=demonstrator, options=start)
+        for _ in range(5)
+    ]
+    assert all(run.success for run in shown)
+    wrong = sum(run.steps for run in shown)
+    learned = evaluate_greedy(Walk, hedger, [start], 200).result
+    assert learned.success[0]
+    # The demonstrator needs 47 to 74 steps from x = 0.5; going straight needs 9.
+    assert learned.steps[0] < min(run.steps for run in shown) < wrong / len(shown)
+
+
+# ---- the benches ----------------------------------------------------------------------
+def test_the_task_benches_are_registered():
+    names = {bench.name for bench in all_benches()}
+    assert {"line-car", "corridor", "obstacles"} <= names
+
+
+@pytest.mark.slow
+def test_obstacles_bench_runs_and_writes_its_figures(tmp_path, capsys):
+    path = tmp_path / "homing.json"
+    arguments = ["bench", "obstacles", "--obstacles", "0", "--learner", "hedger-default"]
+    arguments += ["--demonstrations", "2", "--runs", "0", "--evaluate-every", "2"]
+    code = main([*arguments, "--seeds", "1", "--workers", "1", "--json", str(path)])
+    assert code == 0
+    figures = json.loads(path.read_text())
+    (point,) = figures["curve"]
+    assert point["runs"] == 2 and point["phase"] == 1
+    oracle = figures["references"]["oracle (true pose), 10 evaluation starts"]
+    assert oracle["success"] == 100.0
+    assert "reached goal" in capsys.readouterr().out
