@@ -13,6 +13,7 @@ its frozen parameters dataclass (``params_type``) carries alpha, gamma, default_
 from __future__ import annotations
 
 import json
+from abc import ABC, abstractmethod
 from dataclasses import asdict, fields
 from pathlib import Path
 from typing import Any, ClassVar, Self
@@ -40,7 +41,7 @@ def check_learning_params(alpha: float, gamma: float, default_q: float) -> None:
         raise ValueError(f"default_q must be finite, got {default_q}")
 
 
-class Baseline:
+class Baseline(ABC):
     """Common machinery of the baselines; not an approximator by itself."""
 
     params_type: ClassVar[type]  # the subclass's frozen parameters dataclass
@@ -111,8 +112,9 @@ class Baseline:
         self.confident += int(np.sum(prediction.source == 0))
         return prediction
 
+    @abstractmethod
     def _lookup(self, queries: FloatArray) -> Prediction:
-        raise NotImplementedError
+        """Each subclass's prediction for scaled queries, without the counters."""
 
     # ---- greedy action (4.8, algorithm 9) -----------------------------------------------
     def greedy(self, state: FloatArray) -> GreedyAction:
@@ -178,17 +180,18 @@ class Baseline:
         self._learn(query, q_old, float(value))
         self.stored += 1
 
+    @abstractmethod
     def _learn(self, query: FloatArray, q_old: float, q_new: float) -> None:
         """Move the stored value at one scaled query from q_old to q_new."""
-        raise NotImplementedError
 
     # ---- persistence --------------------------------------------------------------------
+    @abstractmethod
     def _state_arrays(self) -> dict[str, np.ndarray]:
         """The subclass's learned arrays, by name, for np.savez."""
-        raise NotImplementedError
 
+    @abstractmethod
     def _restore_arrays(self, arrays: dict[str, np.ndarray]) -> None:
-        raise NotImplementedError
+        """Put back the arrays _state_arrays saved."""
 
     def save(self, path: str | Path) -> None:
         """Write the whole approximator to one .npz (no pickle)."""
