@@ -40,8 +40,11 @@ class MountainCarProtocol:
     max_steps: int = 200
     gamma: float = 0.99
     alpha: float = 0.2
-    epsilon: float = 0.1  # exploration probability (ours)
-    sigma: float = 0.2  # [force units] exploration noise on the greedy action (ours)
+    # Exploration is ours (the dissertation does not state it). 4 seeds x 50 runs: epsilon
+    # 0.2 / sigma 0.5 ends at 93.8 % success, 64.9 steps; 0.1 / 0.2 at 83.0 %, 76.6 steps;
+    # less (0.1 / 0.05, or none) erodes the demonstrated policy to 30-80 %.
+    epsilon: float = 0.2  # exploration probability
+    sigma: float = 0.5  # [force units] exploration noise on the greedy action
 
 
 def make_hedger(env: MountainCarEnv, protocol: MountainCarProtocol, **overrides: Any) -> Hedger:
