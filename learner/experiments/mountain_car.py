@@ -210,6 +210,7 @@ def run(args: argparse.Namespace) -> dict:
     return {
         "curve": summary,
         "final": summary[-1],
+        "seeds": curves,  # every seed's own curve, for tests between learners
         "seconds": time.perf_counter() - start,
         "config": {"learner": args.learner, "seeds": args.seeds, **asdict(protocol)},
     }
