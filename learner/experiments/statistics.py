@@ -9,6 +9,7 @@ import numpy as np
 from scipy import stats
 
 METRICS = ("reward", "steps", "success", "non_default")
+PERCENTAGES = ("success", "non_default")
 
 
 def mean_ci(values: list[float], level: float = 0.95) -> tuple[float, float]:
@@ -59,7 +60,10 @@ def plot_curves(summary: list[dict[str, Any]], path: str | Path, title: str) -> 
         mean = np.array([row[metric] for row in summary])
         half = np.array([row[f"{metric}_ci"] for row in summary])
         ax.plot(runs, mean, color="tab:blue")
-        ax.fill_between(runs, mean - half, mean + half, color="tab:blue", alpha=0.25)
+        low, high = mean - half, mean + half
+        if metric in PERCENTAGES:  # a t-interval can pass 0 or 100 %: the band stops there
+            low, high = np.clip(low, 0, 100), np.clip(high, 0, 100)
+        ax.fill_between(runs, low, high, color="tab:blue", alpha=0.25)
         ax.set_xlabel("phase-two training runs")
         ax.set_title(metric.replace("_", "-"))
     figure.suptitle(title)
