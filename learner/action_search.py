@@ -353,3 +353,53 @@ def _brackets_from(samples, values, mid_states, mids, mid_values):
         lo[i] = seen_a[max(best - 1, 0)]
         hi[i] = seen_a[min(best + 1, len(seen_a) - 1)]
     return best_a, best_v, lo, hi
+
+
+Answer = Callable[[FloatArray], FloatArray]
+"""An approximator's values at scaled (state, action) queries: (n, inputs) -> (n,)."""
+
+
+def greedy_at_scaled_state(
+    answer: Answer,
+    scaled_state: FloatArray,
+    action_low: FloatArray,
+    action_high: FloatArray,
+    action_span: FloatArray,
+    params: SearchParams,
+) -> GreedyAction:
+    """greedy_action at one state for an approximator over scaled inputs: the search
+    proposes raw actions, which are scaled and appended to the state."""
+
+    def value_of(actions: FloatArray) -> FloatArray:
+        scaled_actions = (actions - action_low) / action_span  # (n, action dims)
+        repeated = np.broadcast_to(scaled_state, (len(actions), len(scaled_state)))
+        return answer(np.hstack([repeated, scaled_actions]))
+
+    return greedy_action(value_of, action_low, action_high, params)
+
+
+def greedy_at_scaled_states(
+    answer: Answer,
+    scaled_states: FloatArray,
+    action_low: FloatArray,
+    action_high: FloatArray,
+    action_span: FloatArray,
+    params: SearchParams,
+    one_state: Callable[[int], GreedyAction],
+) -> BatchGreedy:
+    """Greedy actions at many scaled states: greedy_actions_batch for a one-dimensional
+    action, else ``one_state(i)`` for each state (as also for a single state)."""
+    if len(action_low) != 1 or len(scaled_states) == 1:
+        found = [one_state(i) for i in range(len(scaled_states))]
+        return BatchGreedy(
+            np.array([g.action for g in found]),
+            np.array([g.value for g in found]),
+            sum(g.evaluations for g in found),
+        )
+
+    def value_of(indices: IntArray, actions: FloatArray) -> FloatArray:
+        scaled_actions = (actions - action_low[0]) / action_span[0]
+        return answer(np.hstack([scaled_states[indices], scaled_actions]))
+
+    low, high = float(action_low[0]), float(action_high[0])
+    return greedy_actions_batch(value_of, len(scaled_states), low, high, params)

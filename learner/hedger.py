@@ -11,6 +11,8 @@ choice, the locally weighted average (algorithm 7, 4.7.1).
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from enum import IntEnum
 from pathlib import Path
@@ -22,8 +24,8 @@ from learner.action_search import (
     BatchGreedy,
     GreedyAction,
     SearchParams,
-    greedy_action,
-    greedy_actions_batch,
+    greedy_at_scaled_state,
+    greedy_at_scaled_states,
 )
 from learner.bandwidth import select_bandwidth
 from learner.hull import inside_hull
@@ -62,6 +64,35 @@ class NeighbourPool:
         if not distances[order[-1]] + np.linalg.norm(q - self.centre) < self.reach:
             return None
         return Neighbours(self.indices[order][None, :], distances[order][None, :])
+
+
+class PooledSearch:
+    """The k-nearest search during one greedy search: single queries come from a
+    NeighbourPool, re-centred on the query whenever it cannot answer exactly; batches and
+    queries outside a search go to the tree."""
+
+    def __init__(self) -> None:
+        self.active = False
+        self.pool: NeighbourPool | None = None
+
+    @contextmanager
+    def session(self) -> Iterator[None]:
+        """Pool the single queries made inside the block (one greedy search)."""
+        self.active = True
+        try:
+            yield
+        finally:
+            self.active, self.pool = False, None
+
+    def query(self, tree: KDTree, queries: FloatArray, k: int) -> Neighbours:
+        if self.active and len(queries) == 1 and len(tree):
+            found = self.pool.query(queries[0], k) if self.pool is not None else None
+            if found is None:
+                self.pool = NeighbourPool(tree, queries[0], POOL_FACTOR * k)
+                found = self.pool.query(queries[0], k)
+            if found is not None:
+                return found
+        return tree.query(queries, k)
 
 
 class Source(IntEnum):
@@ -194,8 +225,7 @@ class Hedger:
         self.insertions_since_bandwidth = 0
         self.predictions = 0
         self.confident = 0
-        self._pool: NeighbourPool | None = None  # only set during one greedy search
-        self._pooling = False
+        self._search = PooledSearch()
         self._check_default_inside_bounds()
 
     # ---- sizes and counters -------------------------------------------------------------
@@ -258,26 +288,13 @@ class Hedger:
         return prediction
 
     def _neighbourhood(self, queries: FloatArray) -> Neighbourhood:
-        k = self.params.k
-        found = self._pooled_query(queries[0]) if len(queries) == 1 and self._pooling else None
-        if found is None:
-            found = self.tree.query(queries, k)
+        found = self._search.query(self.tree, queries, self.params.k)
         bandwidth = self._bandwidth_for(found.indices[:, 0])
         radius = bandwidth * np.sqrt(-np.log(self.params.kappa))
         mask = (found.indices >= 0) & (found.distances <= radius[:, None])
         # The Gaussian kernel (4.5.1), zero outside the kappa radius.
         weights = np.where(mask, np.exp(-((found.distances / bandwidth[:, None]) ** 2)), 0.0)
         return Neighbourhood(found.indices, weights, mask, bandwidth)
-
-    def _pooled_query(self, query: FloatArray) -> Neighbours | None:
-        """The k nearest from the greedy search's pool, re-centred here when it cannot
-        answer exactly; None sends the query to the tree."""
-        k = self.params.k
-        found = self._pool.query(query, k) if self._pool is not None else None
-        if found is None and len(self.tree):
-            self._pool = NeighbourPool(self.tree, query, POOL_FACTOR * k)
-            found = self._pool.query(query, k)
-        return found
 
     def _bandwidth_for(self, nearest: IntArray) -> FloatArray:
         """Bandwidth of the leaf owning each query's nearest point (4.7.2)."""
@@ -393,42 +410,35 @@ class Hedger:
     def greedy(self, state: FloatArray) -> GreedyAction:
         """The action of highest predicted value at one state, and that value."""
         state = _rows(state, len(self.state_low), "state")[0]
-        scaled_state = (state - self.state_low) / self.span[: len(self.state_low)]
-
-        def value_of(actions: FloatArray) -> FloatArray:
-            # The search only proposes finite actions inside the bounds: no re-validation.
-            scaled_actions = (actions - self.action_low) / self.span[len(self.state_low) :]
-            queries = np.hstack(
-                [np.broadcast_to(scaled_state, (len(actions), len(state))), scaled_actions]
+        ds = len(self.state_low)
+        with self._search.session():  # Brent's single queries stay near each other
+            return greedy_at_scaled_state(
+                self._answer,
+                (state - self.state_low) / self.span[:ds],
+                self.action_low,
+                self.action_high,
+                self.span[ds:],
+                self.params.search,
             )
-            return self._predict_scaled(queries)[0].values
-
-        self._pooling = True  # Brent's single queries stay near each other: pool them
-        try:
-            return greedy_action(value_of, self.action_low, self.action_high, self.params.search)
-        finally:
-            self._pooling, self._pool = False, None
 
     def greedy_many(self, states: FloatArray) -> BatchGreedy:
         """Greedy actions at many states at once (one-dimensional actions: algorithm 9 with
         every stage batched across the states; otherwise one state at a time)."""
         states = _rows(states, len(self.state_low), "states")
-        if len(self.action_low) != 1 or len(states) == 1:
-            found = [self.greedy(s) for s in states]
-            return BatchGreedy(
-                np.array([g.action for g in found]),
-                np.array([g.value for g in found]),
-                sum(g.evaluations for g in found),
-            )
-        scaled_states = (states - self.state_low) / self.span[: len(self.state_low)]
-        action_low, action_span = self.action_low[0], self.span[-1]
+        ds = len(self.state_low)
+        return greedy_at_scaled_states(
+            self._answer,
+            (states - self.state_low) / self.span[:ds],
+            self.action_low,
+            self.action_high,
+            self.span[ds:],
+            self.params.search,
+            one_state=lambda i: self.greedy(states[i]),
+        )
 
-        def value_of(indices: IntArray, actions: FloatArray) -> FloatArray:
-            queries = np.hstack([scaled_states[indices], (actions - action_low) / action_span])
-            return self._predict_scaled(queries)[0].values
-
-        low, high = float(self.action_low[0]), float(self.action_high[0])
-        return greedy_actions_batch(value_of, len(states), low, high, self.params.search)
+    def _answer(self, scaled_queries: FloatArray) -> FloatArray:
+        """Values at scaled queries; the searches only propose finite in-bound actions."""
+        return self._predict_scaled(scaled_queries)[0].values
 
     # ---- training (algorithm 8) ---------------------------------------------------------
     def update(

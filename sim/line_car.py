@@ -12,7 +12,7 @@ import numpy as np
 from gymnasium import spaces
 
 from sim.types import FloatArray
-from sim.validation import check_option_keys, clip_action, finite_vector
+from sim.validation import check_option_keys, clip_action, finite_vector, positive_int
 
 START_STATE: tuple[float, float] = (1.0, 0.0)
 """A.2's start state (p [m], v [m/s]): at rest at the right-hand end of the line."""
@@ -125,8 +125,7 @@ class LineCarEnv(gym.Env[FloatArray, FloatArray]):
 
     def __init__(self, params: LineCarParams | None = None, *, max_steps: int = 200) -> None:
         params = params if params is not None else LineCarParams()
-        if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
-            raise ValueError(f"max_steps must be a positive int, got {max_steps!r}")
+        max_steps = positive_int(max_steps, "max_steps")
         self.params = params
         self.max_steps = max_steps
         self.observation_space = spaces.Box(-params.high, params.high, dtype=np.float64)

@@ -12,7 +12,7 @@ import numpy as np
 from gymnasium import spaces
 
 from sim.types import FloatArray
-from sim.validation import check_option_keys, clip_action, finite_vector
+from sim.validation import check_option_keys, clip_action, finite_vector, positive_int
 
 _GRID_SIZE = 10  # evaluation grid points per state variable (section 6.1.1: 100 starts)
 
@@ -177,8 +177,7 @@ class MountainCarEnv(gym.Env[FloatArray, FloatArray]):
         params = params if params is not None else MountainCarParams()
         if flat_goal_reward is not None:
             params = replace(params, flat_goal_reward=bool(flat_goal_reward))
-        if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
-            raise ValueError(f"max_steps must be a positive int, got {max_steps!r}")
+        max_steps = positive_int(max_steps, "max_steps")
         self.params = params
         self.max_steps = max_steps
         self.observation_space = spaces.Box(params.low, params.high, dtype=np.float64)

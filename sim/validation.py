@@ -49,3 +49,10 @@ def finite_vector(value: Any, length: int, name: str) -> FloatArray:
     if vector.shape != (length,) or not np.all(np.isfinite(vector)):
         raise ValueError(f"{name} must be {length} finite numbers, got {value!r}")
     return vector
+
+
+def positive_int(value: Any, name: str) -> int:
+    """value as an int >= 1, or a ValueError naming it (bools are not counts)."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+        raise ValueError(f"{name} must be a positive int, got {value!r}")
+    return int(value)

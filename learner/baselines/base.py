@@ -24,11 +24,11 @@ from learner.action_search import (
     BatchGreedy,
     GreedyAction,
     SearchParams,
-    greedy_action,
-    greedy_actions_batch,
+    greedy_at_scaled_state,
+    greedy_at_scaled_states,
 )
 from learner.hedger import Prediction, Update, _bounds, _rows
-from learner.types import FloatArray, IntArray
+from learner.types import FloatArray
 
 
 def check_learning_params(alpha: float, gamma: float, default_q: float) -> None:
@@ -119,36 +119,28 @@ class Baseline(ABC):
     # ---- greedy action (4.8, algorithm 9) -----------------------------------------------
     def greedy(self, state: FloatArray) -> GreedyAction:
         """The action of highest predicted value at one state (HEDGER's search)."""
-        scaled_state = self._scaled_states(state)[0]
-        action_span = self.span[self.ds :]
-
-        def value_of(actions: FloatArray) -> FloatArray:
-            scaled_actions = (actions - self.action_low) / action_span  # (n, da)
-            repeated = np.broadcast_to(scaled_state, (len(actions), self.ds))
-            return self._answer(np.hstack([repeated, scaled_actions])).values
-
-        return greedy_action(value_of, self.action_low, self.action_high, self.params.search)
+        return greedy_at_scaled_state(
+            lambda queries: self._answer(queries).values,
+            self._scaled_states(state)[0],
+            self.action_low,
+            self.action_high,
+            self.span[self.ds :],
+            self.params.search,
+        )
 
     def greedy_many(self, states: FloatArray) -> BatchGreedy:
         """Greedy actions at many states: algorithm 9 batched across states for a 1-D
         action, else one state at a time (as Hedger.greedy_many)."""
         states = _rows(states, self.ds, "states")
-        if len(self.action_low) != 1 or len(states) == 1:
-            found = [self.greedy(s) for s in states]
-            return BatchGreedy(
-                np.array([g.action for g in found]),
-                np.array([g.value for g in found]),
-                sum(g.evaluations for g in found),
-            )
-        scaled_states = self._scaled_states(states)
-        action_low, action_span = self.action_low[0], self.span[-1]
-
-        def value_of(indices: IntArray, actions: FloatArray) -> FloatArray:
-            queries = np.hstack([scaled_states[indices], (actions - action_low) / action_span])
-            return self._answer(queries).values
-
-        low, high = float(self.action_low[0]), float(self.action_high[0])
-        return greedy_actions_batch(value_of, len(states), low, high, self.params.search)
+        return greedy_at_scaled_states(
+            lambda queries: self._answer(queries).values,
+            self._scaled_states(states),
+            self.action_low,
+            self.action_high,
+            self.span[self.ds :],
+            self.params.search,
+            one_state=lambda i: self.greedy(states[i]),
+        )
 
     # ---- training -----------------------------------------------------------------------
     def update(

@@ -21,8 +21,8 @@ import numpy as np
 
 from learner.action_search import GreedyAction, SearchParams
 from learner.baselines.base import Baseline, check_learning_params
-from learner.hedger import POOL_FACTOR, NeighbourPool, Prediction, Reason, Source
-from learner.kdtree import KDTree, Neighbours
+from learner.hedger import PooledSearch, Prediction, Reason, Source
+from learner.kdtree import KDTree
 from learner.types import BoolArray, FloatArray, IntArray
 
 
@@ -81,33 +81,18 @@ class LocallyWeightedAverage(Baseline):
         super().__init__(state_low, state_high, action_low, action_high, params or LwaParams())
         self.tree = KDTree(self.dims, self.params.bag_size)
         self.values = np.zeros(1024)  # values[i] belongs to the tree's point i
-        self._pool: NeighbourPool | None = None  # only set during one greedy search
-        self._pooling = False
+        self._search = PooledSearch()
 
     def greedy(self, state: FloatArray) -> GreedyAction:
         """As Baseline.greedy, with Brent's single queries answered from a pool of nearby
         points, as HEDGER does (exact: the pool re-centres when it cannot be sure)."""
-        self._pooling = True
-        try:
+        with self._search.session():
             return super().greedy(state)
-        finally:
-            self._pooling, self._pool = False, None
-
-    def _nearest(self, queries: FloatArray) -> Neighbours:
-        k = self.params.k
-        if self._pooling and len(queries) == 1:
-            found = self._pool.query(queries[0], k) if self._pool is not None else None
-            if found is None:
-                self._pool = NeighbourPool(self.tree, queries[0], POOL_FACTOR * k)
-                found = self._pool.query(queries[0], k)
-            if found is not None:
-                return found
-        return self.tree.query(queries, k)
 
     def neighbourhood(self, queries: FloatArray) -> Neighbourhood:
         """The k nearest stored points of each scaled query and their kernel weights."""
         p = self.params
-        found = self._nearest(queries)
+        found = self._search.query(self.tree, queries, p.k)
         mask = (found.indices >= 0) & (found.distances <= p.radius)
         weights = np.where(mask, np.exp(-((found.distances / p.bandwidth) ** 2)), 0.0)
         return Neighbourhood(found.indices, weights, mask)

@@ -199,7 +199,9 @@ def test_greedy_search_pool_answers_exactly_what_the_tree_answers(monkeypatch):
     states = np.random.default_rng(6).uniform(0, 1, size=(25, 2))
     pooled = [hedger.greedy(s) for s in states]
     with monkeypatch.context() as patch:  # a pool that never answers: the tree does
-        patch.setattr(hedger_module.Hedger, "_pooled_query", lambda self, q: None)
+        patch.setattr(
+            hedger_module.PooledSearch, "query", lambda self, tree, q, k: tree.query(q, k)
+        )
         direct = [hedger.greedy(s) for s in states]
     for a, b in zip(pooled, direct, strict=True):
         assert a.action[0] == b.action[0] and a.value == b.value
@@ -257,3 +259,21 @@ def test_per_leaf_bandwidths_match_the_best_single_bandwidth_in_hindsight():
             off = HedgerParams(**base, auto_bandwidth=False, bandwidth=wrong)
             assert auto < grid_error(off, points, values, False)
     assert np.mean(ratios) <= 1.1 and max(ratios) < 1.25
+
+
+def test_greedy_search_uses_the_pool(monkeypatch):
+    import learner.hedger as hedger_module
+
+    hedger = filled(FIXED, linear, n_side=6)
+    tree_queries = []
+    original = hedger_module.KDTree.query
+
+    def counting(self, queries, k, radius=np.inf):
+        tree_queries.append(len(queries))
+        return original(self, queries, k, radius)
+
+    monkeypatch.setattr(hedger_module.KDTree, "query", counting)
+    result = hedger.greedy([0.5, 0.5])
+    # The samples and midpoints are two batched look-ups; Brent's ten or so single ones come
+    # from the pool, which re-centres (one more tree look-up) only now and then.
+    assert result.evaluations >= 15 and len(tree_queries) <= 4
