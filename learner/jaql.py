@@ -10,6 +10,8 @@ points into the value function before learning.
 
 from __future__ import annotations
 
+import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import IntEnum, StrEnum
@@ -100,7 +102,8 @@ class JaqlAgent:
     rng: np.random.Generator
     params: JaqlParams = field(default_factory=JaqlParams)
     supplied_policy: Policy | None = None  # consulted in phase two where the learner is unsure
-    cache: list[Experience] = field(default_factory=list)
+    cache: list[Experience] = field(default_factory=list)  # the reverse cache's stack
+    backlog: deque[Experience] = field(default_factory=deque)  # due for backup, in order
     backups: int = 0  # experiences learned from so far
 
     def __post_init__(self) -> None:
@@ -134,22 +137,52 @@ class JaqlAgent:
     def observe(self, experience: Experience) -> int:
         """Learn from one step; with the reverse cache, stack it and back up the stack from
         a non-zero reward. Returns how many backups were done now."""
-        if not self.params.reverse_cache:
-            self._backup(experience)
-            return 1
-        self.cache.append(experience)
-        return self.flush() if experience.reward != 0 else 0
+        self.queue(experience)
+        return self.work()
 
     def end_episode(self) -> int:
         """Back up whatever the cache still holds (the episode is over)."""
-        return self.flush()
+        self.queue_episode_end()
+        return self.work()
 
     def flush(self) -> int:
         """Back up the stacked experiences, newest first, and empty the stack."""
-        count = len(self.cache)
-        while self.cache:
-            self._backup(self.cache.pop())
-        return count
+        return self.end_episode()
+
+    # Real-time control cannot stop for a whole episode's backups at once: queue() and
+    # queue_episode_end() only decide what is due and in which order (exactly as observe()
+    # and end_episode() would), and work() does the backups as time allows. The value
+    # function therefore goes through the same updates in the same order either way.
+    def queue(self, experience: Experience) -> None:
+        """Stack one step (or, without the reverse cache, make it due at once)."""
+        if not self.params.reverse_cache:
+            self.backlog.append(experience)
+            return
+        self.cache.append(experience)
+        if experience.reward != 0:
+            self._release()
+
+    def queue_episode_end(self) -> None:
+        """The episode is over: everything on the stack becomes due, newest first."""
+        self._release()
+
+    def _release(self) -> None:
+        self.backlog.extend(reversed(self.cache))
+        self.cache.clear()
+
+    def work(self, deadline: float | None = None) -> int:
+        """Do due backups, oldest due first, until none are left or time.monotonic() passes
+        deadline (at least one is done); returns how many were done."""
+        done = 0
+        while self.backlog and (deadline is None or done == 0 or time.monotonic() < deadline):
+            self._backup(self.backlog.popleft())
+            done += 1
+        return done
+
+    @property
+    def pending(self) -> int:
+        """Experiences not yet learned from: on the stack or due."""
+        return len(self.cache) + len(self.backlog)
 
     def _backup(self, e: Experience) -> None:
         self.value_function.update(

@@ -1,0 +1,286 @@
+"""The studio's worlds and learners: how each is built, driven and drawn (Smart 2002, ch. 6-7)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from learner.baselines import (
+    Cmac,
+    CmacParams,
+    LocallyWeightedAverage,
+    LwaParams,
+    TabularParams,
+    TabularQ,
+)
+from learner.hedger import Hedger, HedgerParams
+from learner.jaql import ValueFunction
+from server.schemas import LearnerInfo, ParameterInfo, Parameters, WorldInfo
+from sim.corridor import CorridorEnv
+from sim.line_car import START_STATE, LineCarEnv
+from sim.mountain_car import DEMONSTRATION_START, EVALUATION_STARTS, MountainCarEnv
+from sim.obstacles import ObstaclesEnv
+from sim.policies.corridor import ProportionalCorridorController
+from sim.policies.homing import HomingDriver
+from sim.policies.line_car import optimal_line_car_action
+from sim.policies.mountain_car import EnergyPumpingDriver
+
+Policy = Callable[[np.ndarray], np.ndarray]
+DriverFactory = Callable[[gym.Env, np.random.Generator], Policy]
+
+
+@dataclass(frozen=True)
+class WorldSpec:
+    """One world of the studio and its protocol's defaults."""
+
+    info: WorldInfo
+    build: Callable[[Parameters], gym.Env]  # a fresh world for the resolved parameters
+    drivers: dict[str, DriverFactory]  # supplied policies that can drive phase one
+    fallback: str | None  # the driver phase two falls back on (5.4.2); None: no coded policy
+    defaults: dict[str, Any]  # learning defaults of the dissertation's protocol
+    hedger: dict[str, Any]  # HEDGER settings of that protocol
+    evaluation: Callable[[gym.Env], list[dict[str, Any]]]  # reset options of the fixed starts
+    demonstration_start: Callable[[gym.Env], dict[str, Any] | None]  # phase-one reset options
+
+    @property
+    def robot(self) -> bool:
+        return self.info.id in ("corridor", "obstacles")
+
+
+def stick_action(world: str, x: float, y: float, env: gym.Env) -> np.ndarray:
+    """The joystick's meaning: push left/right in the car worlds; in the robot worlds the
+    stick steers (right is clockwise, a negative turn rate) and the task sets the speed."""
+    high = float(env.action_space.high[0])
+    if world in ("corridor", "obstacles"):
+        return np.array([-x * high])
+    return np.array([x * high])
+
+
+def _param(name: str, kind: str, default: Any, lo: float | None, hi: float | None, text: str):
+    return ParameterInfo(
+        name=name, kind=kind, default=default, minimum=lo, maximum=hi, description=text
+    )
+
+
+def _mountain_car(_: Parameters) -> gym.Env:
+    return MountainCarEnv(max_steps=200)
+
+
+def _line_car(_: Parameters) -> gym.Env:
+    return LineCarEnv(max_steps=200)
+
+
+def _corridor(p: Parameters) -> gym.Env:
+    return CorridorEnv(length=p.corridor_length, width=p.corridor_width)
+
+
+def _obstacles(p: Parameters) -> gym.Env:
+    return ObstaclesEnv(n_obstacles=p.n_obstacles)
+
+
+def _grid_starts(_: gym.Env) -> list[dict[str, Any]]:
+    return [{"state": s.tolist()} for s in EVALUATION_STARTS]
+
+
+def _indexed_starts(count: int) -> Callable[[gym.Env], list[dict[str, Any]]]:
+    return lambda _: [{"evaluation": i} for i in range(count)]
+
+
+CORRIDOR_SIZE = [
+    _param("corridor_length", "float", 10.0, 3.0, 20.0, "corridor length [m]"),
+    _param("corridor_width", "float", 2.0, 1.0, 10.0, "corridor width [m]"),
+]
+
+WORLDS: dict[str, WorldSpec] = {
+    "mountain-car": WorldSpec(
+        info=WorldInfo(
+            id="mountain-car",
+            title="Mountain-car (6.1, 7.1)",
+            period=0.05,
+            observation=["position [m]", "velocity [m/s]"],
+            action="force, -1 (left) to +1 (right)",
+            stick="push left or right",
+            drivers=["energy pumping"],
+            parameters=[],
+            value_dims=(0, 1),
+        ),
+        build=_mountain_car,
+        drivers={"energy pumping": lambda env, rng: EnergyPumpingDriver(rng)},
+        fallback=None,
+        defaults={"alpha": 0.2, "gamma": 0.99, "epsilon": 0.2, "sigma": 0.5},
+        hedger={"k": 15, "input_weights": (1.0, 1.0, 3.0), "horizon": 200},
+        evaluation=_grid_starts,
+        demonstration_start=lambda _: {"state": list(DEMONSTRATION_START)},
+    ),
+    "line-car": WorldSpec(
+        info=WorldInfo(
+            id="line-car",
+            title="Line-car (7.2)",
+            period=0.05,
+            observation=["position [m]", "velocity [m/s]"],
+            action="acceleration [m/s^2], -1 to +1",
+            stick="push left or right",
+            drivers=["optimal"],
+            parameters=[],
+            value_dims=(0, 1),
+        ),
+        build=_line_car,
+        drivers={"optimal": lambda env, rng: optimal_line_car_action},
+        fallback=None,
+        defaults={"alpha": 0.2, "gamma": 0.99, "epsilon": 0.1, "sigma": 0.1},
+        hedger={"k": 10, "horizon": 200},
+        evaluation=lambda _: [{"state": list(START_STATE)}],
+        demonstration_start=lambda _: {"state": list(START_STATE)},
+    ),
+    "corridor": WorldSpec(
+        info=WorldInfo(
+            id="corridor",
+            title="Corridor-following (7.3)",
+            period=1 / 3,
+            observation=["distance to the end [m]", "position across [m]", "bearing [rad]"],
+            action="rotation speed, -1 (clockwise) to +1 (anticlockwise) rad/s",
+            stick="steer: the stick sets the rotation speed, the wall distance the speed",
+            drivers=["example policy"],
+            parameters=CORRIDOR_SIZE,
+            value_dims=(0, 1),
+        ),
+        build=_corridor,
+        drivers={"example policy": lambda env, rng: ProportionalCorridorController(rng)},
+        fallback="example policy",
+        defaults={"alpha": 0.2, "gamma": 0.99, "epsilon": 0.2, "sigma": 0.03},
+        hedger={"k": 10, "reward_bounds": (0.0, 10.0), "horizon": 500},
+        evaluation=_indexed_starts(5),
+        demonstration_start=lambda _: None,
+    ),
+    "obstacles": WorldSpec(
+        info=WorldInfo(
+            id="obstacles",
+            title="Obstacle avoidance and homing (7.4)",
+            period=1 / 3,
+            observation=[
+                "goal distance [m]",
+                "goal heading [rad]",
+                "obstacle 1 distance [m]",
+                "obstacle 1 heading [rad]",
+                "obstacle 2 distance [m]",
+                "obstacle 2 heading [rad]",
+            ],
+            action="rotation speed, -1 (clockwise) to +1 (anticlockwise) rad/s",
+            stick="steer: the stick sets the rotation speed; the speed is fixed at 0.1 m/s",
+            drivers=["homing"],
+            parameters=[_param("n_obstacles", "int", 1, 0, 2, "obstacles, 0 (homing) to 2")],
+            value_dims=(0, 1),
+        ),
+        build=_obstacles,
+        drivers={"homing": lambda env, rng: HomingDriver(env, rng)},
+        fallback=None,
+        defaults={"alpha": 0.2, "gamma": 0.9, "epsilon": 0.2, "sigma": 0.03},
+        hedger={"reward_bounds": (-1.0, 1.0), "horizon": 600},
+        evaluation=_indexed_starts(10),
+        demonstration_start=lambda _: None,
+    ),
+}
+
+COMMON = [
+    _param("alpha", "float", 0.2, 0.0, 1.0, "learning rate"),
+    _param("gamma", "float", 0.99, 0.0, 1.0, "discount factor"),
+    _param("epsilon", "float", 0.2, 0.0, 1.0, "phase two: chance of an exploratory action"),
+    _param("sigma", "float", 0.1, 0.0, 10.0, "phase two: exploration noise [action units]"),
+    _param("reverse_cache", "bool", True, None, None, "reverse experience cache (5.5.2)"),
+    _param("fallback", "bool", True, None, None, "supplied policy acts where unsure (5.4.2)"),
+]
+NEIGHBOURS = [
+    _param("k", "int", 10, 2, 200, "neighbours per prediction"),
+    _param("bandwidth", "float", 0.15, 0.001, 10.0, "kernel bandwidth [scaled units]"),
+]
+SWITCHES = [
+    _param("use_hull", "bool", True, None, None, "independent variable hull (4.6.3)"),
+    _param("use_lwa", "bool", True, None, None, "LWA answers unsure predictions"),
+    _param("smoothing", "bool", True, None, None, "region smoothing (algorithm 8)"),
+    _param("auto_bandwidth", "bool", True, None, None, "per-leaf bandwidth by LOOCV (4.7.2)"),
+]
+
+LEARNERS: dict[str, LearnerInfo] = {
+    "hedger": LearnerInfo(
+        id="hedger", title="HEDGER (ch. 4)", parameters=COMMON + NEIGHBOURS + SWITCHES
+    ),
+    "lwa": LearnerInfo(
+        id="lwa", title="Locally weighted averaging", parameters=COMMON + NEIGHBOURS
+    ),
+    "cmac": LearnerInfo(id="cmac", title="CMAC, 10 tilings", parameters=COMMON),
+    "tabular": LearnerInfo(id="tabular", title="Tabular Q, 100 buckets", parameters=COMMON),
+}
+
+STUDIO_DEFAULTS = {
+    "k": 10,
+    "bandwidth": 0.15,
+    "use_hull": True,
+    "use_lwa": True,
+    "smoothing": True,
+    "auto_bandwidth": True,
+    "reverse_cache": True,
+    "fallback": True,
+    "n_obstacles": 1,
+    "corridor_length": 10.0,
+    "corridor_width": 2.0,
+    "speed": 1.0,
+    "deadman": 0.5,
+    "human_rewards_only": False,
+    "seed": 0,
+}
+
+
+def resolve_parameters(world: str, learner: str, given: Parameters | None) -> Parameters:
+    """Every parameter set: the person's choice, else the protocol's, else the studio's."""
+    spec = WORLDS[world]
+    merged = {**STUDIO_DEFAULTS, **{k: v for k, v in spec.hedger.items() if k == "k"}}
+    merged.update(spec.defaults)
+    if given is not None:
+        merged.update(given.model_dump(exclude_none=True))
+    return Parameters(**merged)
+
+
+def build_value_function(world: str, learner: str, env: gym.Env, p: Parameters) -> ValueFunction:
+    """The learner over the world's observation and action boxes."""
+    box, actions = env.observation_space, env.action_space
+    bounds = (box.low, box.high, actions.low, actions.high)
+    if learner == "hedger":
+        extra = {k: v for k, v in WORLDS[world].hedger.items() if k != "k"}
+        if "input_weights" in extra and len(extra["input_weights"]) != box.shape[0] + 1:
+            del extra["input_weights"]
+        params = HedgerParams(
+            k=max(p.k, box.shape[0] + actions.shape[0] + 2),
+            alpha=p.alpha,
+            gamma=p.gamma,
+            bandwidth=p.bandwidth,
+            use_hull=p.use_hull,
+            use_lwa=p.use_lwa,
+            smoothing=p.smoothing,
+            auto_bandwidth=p.auto_bandwidth,
+            **extra,
+        )
+        return Hedger(*bounds, params)
+    if learner == "lwa":
+        lwa = LwaParams(k=p.k, bandwidth=p.bandwidth, alpha=p.alpha, gamma=p.gamma)
+        return LocallyWeightedAverage(*bounds, lwa)
+    if learner == "cmac":
+        return Cmac(*bounds, CmacParams(alpha=p.alpha, gamma=p.gamma))
+    return TabularQ(*bounds, TabularParams(alpha=p.alpha, gamma=p.gamma))
+
+
+def learner_class(learner: str) -> type:
+    """The approximator class whose load() reads a saved learner of this id."""
+    return {"hedger": Hedger, "lwa": LocallyWeightedAverage, "cmac": Cmac, "tabular": TabularQ}[
+        learner
+    ]
+
+
+def hill_profile(samples: int = 60) -> list[list[float]]:
+    """Mountain-car's hill, height sin(3x), for drawing."""
+    xs = np.linspace(-1.2, 0.5, samples)
+    return [[float(x), float(math.sin(3 * x))] for x in xs]

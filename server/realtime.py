@@ -1,0 +1,126 @@
+"""Real-time control loops and message fan-out to websockets and the 3-D view (Smart 2002, 5.4)."""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import time
+from collections import defaultdict
+from typing import Any
+
+from pydantic import BaseModel
+
+from server.schemas import Event, Scene, StateFrame
+from server.sessions import Session
+
+log = logging.getLogger("jaql.realtime")
+QUEUE_LIMIT = 256  # messages waiting for one slow client before the oldest are dropped
+BACKUP_SHARE = 0.6  # of a control period that one step and its backups may use
+Q_EVERY = 0.1  # [s] the Q curve is computed at most this often (a plot, not the control)
+
+
+class Hub:
+    """Owns the control loop of every running session and fans each session's messages out
+    to its websocket clients and, for the followed session, to the viser view."""
+
+    def __init__(self, viewer: Any | None = None) -> None:
+        self.viewer = viewer
+        self.loop: asyncio.AbstractEventLoop | None = None
+        self.queues: dict[str, set[asyncio.Queue[str]]] = defaultdict(set)
+        self.tasks: dict[str, asyncio.Task] = {}
+        self.dropped = 0  # frames dropped for slow clients
+
+    def bind(self, loop: asyncio.AbstractEventLoop) -> None:
+        self.loop = loop
+
+    # ---- fan-out -----------------------------------------------------------------------
+    def subscribe(self, session_id: str) -> asyncio.Queue[str]:
+        queue: asyncio.Queue[str] = asyncio.Queue(QUEUE_LIMIT)
+        self.queues[session_id].add(queue)
+        return queue
+
+    def unsubscribe(self, session_id: str, queue: asyncio.Queue[str]) -> None:
+        self.queues[session_id].discard(queue)
+
+    def publish(self, session: Session, messages: list[BaseModel]) -> None:
+        """Send messages to everyone watching the session; callable from any thread."""
+        if not messages:
+            return
+        texts = [m.model_dump_json() for m in messages]
+        self._to_viewer(session.id, messages)
+        if self.loop is None:
+            return
+        try:
+            running = asyncio.get_running_loop()
+        except RuntimeError:
+            running = None
+        if running is self.loop:
+            self._fan_out(session.id, texts)
+        else:
+            self.loop.call_soon_threadsafe(self._fan_out, session.id, texts)
+
+    def _fan_out(self, session_id: str, texts: list[str]) -> None:
+        for queue in list(self.queues.get(session_id, ())):
+            for text in texts:
+                if queue.full():
+                    queue.get_nowait()  # a slow client misses old frames, never new ones
+                    self.dropped += 1
+                queue.put_nowait(text)
+
+    def _to_viewer(self, session_id: str, messages: list[BaseModel]) -> None:
+        viewer = self.viewer
+        if viewer is None or viewer.followed_session != session_id:
+            return
+        for message in messages:
+            if isinstance(message, StateFrame):
+                viewer.show_frame(message.model_dump())
+            elif isinstance(message, Scene):
+                viewer.show_scene(message.model_dump())
+            elif isinstance(message, Event) and message.kind == "episode":
+                viewer.end_episode()
+
+    def follow(self, session: Session) -> None:
+        """The 3-D view shows this session from now on."""
+        if self.viewer is None:
+            return
+        self.viewer.follow(session.id)
+        self.viewer.show_scene(session.scene().model_dump())
+
+    # ---- control loops -----------------------------------------------------------------
+    def ensure_running(self, session: Session) -> None:
+        """Start the session's control loop if it is running and has none; any thread."""
+        if self.loop is None:
+            raise RuntimeError("the hub is not bound to the server's event loop")
+        self.loop.call_soon_threadsafe(self._start_task, session)
+
+    def _start_task(self, session: Session) -> None:
+        task = self.tasks.get(session.id)
+        if session.running and (task is None or task.done()):
+            self.tasks[session.id] = self.loop.create_task(self._control(session))
+
+    async def _control(self, session: Session) -> None:
+        """Step the world at its own period over the speed factor, in real time."""
+        next_time = time.monotonic()
+        last_q = -1.0
+        while session.running:
+            period = session.spec.info.period / session.parameters.speed
+            started = time.monotonic()
+            with_q = started - last_q >= Q_EVERY
+            messages = await asyncio.to_thread(session.tick, started, BACKUP_SHARE * period, with_q)
+            if with_q:
+                last_q = started
+            if time.monotonic() - started > period:
+                session.overruns += 1
+            self.publish(session, messages)
+            next_time += period
+            delay = next_time - time.monotonic()
+            if delay < -period:  # far behind (a stall): carry on, do not burst to catch up
+                next_time, delay = time.monotonic(), 0.0
+            await asyncio.sleep(max(delay, 0.0))
+        self.publish(session, [session.frame(with_q=False)])
+
+    async def stop_all(self) -> None:
+        tasks = [t for t in self.tasks.values() if not t.done()]
+        for task in tasks:
+            task.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)

@@ -1,0 +1,1 @@
+"""One router per resource: the catalogue of worlds and learners, and the sessions."""
