@@ -17,6 +17,21 @@ def build_parser() -> argparse.ArgumentParser:
         prog="jaql", description="JAQL Studio: teach a robot by demonstration and reinforcement."
     )
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    serve = commands.add_parser("serve", help="start the studio: open http://127.0.0.1:8000")
+    serve.add_argument("--host", default="127.0.0.1", help="bind address (default 127.0.0.1)")
+    serve.add_argument("--port", type=int, default=8000, help="port (default 8000)")
+    serve.add_argument(
+        "--data-dir",
+        type=Path,
+        default=Path("jaql-data"),
+        help="where sessions are kept (default ./jaql-data)",
+    )
+    serve.add_argument(
+        "--token",
+        help="access token; needed, and generated if not given, when --host is not loopback",
+    )
+    serve.add_argument("--no-viewer", action="store_true", help="do not start the 3-D view")
+    serve.set_defaults(run=run_serve, json=None)
     bench = commands.add_parser("bench", help="reproduce a figure or table of the dissertation")
     benches = bench.add_subparsers(dest="bench", required=True, metavar="NAME")
     for entry in all_benches():
@@ -25,6 +40,34 @@ def build_parser() -> argparse.ArgumentParser:
         entry.add_arguments(sub)
         sub.set_defaults(run=entry.run)
     return parser
+
+
+def run_serve(args: argparse.Namespace) -> dict:
+    """Run the studio in this process until Ctrl-C (one uvicorn worker: one viser server)."""
+    import secrets
+
+    import uvicorn
+
+    from server.app import create_app
+    from server.settings import LOCAL_HOSTS, Settings
+
+    token = args.token
+    if args.host not in LOCAL_HOSTS and not token:
+        token = secrets.token_urlsafe(24)
+    settings = Settings(
+        host=args.host,
+        port=args.port,
+        data_dir=args.data_dir,
+        token=token,
+        viewer=not args.no_viewer,
+    )
+    address = f"http://{args.host}:{args.port}/"
+    print(f"JAQL Studio at {address}" + (f"?token={token}" if token else ""), flush=True)
+    print(f"sessions are kept in {args.data_dir.resolve()}", flush=True)
+    uvicorn.run(
+        create_app(settings), host=args.host, port=args.port, workers=1, log_level="warning"
+    )
+    return {}
 
 
 def write_json(path: Path, figures: dict) -> None:

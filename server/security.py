@@ -7,6 +7,7 @@ import json
 from urllib.parse import parse_qs
 
 UPLOAD_PATHS = ("/api/sessions/import",)
+COOKIE = "jaql_token"
 
 
 async def _answer(send, status: int, detail: str) -> None:
@@ -35,7 +36,13 @@ class AccessMiddleware:
         if self.token is None or scope["type"] not in ("http", "websocket"):
             await self.app(scope, receive, send)
             return
-        if self._allowed(scope):
+        how = self._allowed(scope)
+        if how == "query" and scope["type"] == "http":
+            # The page was opened with ?token=T: a cookie carries it to the page's own fetch,
+            # websocket and viser-frame requests, which cannot all add headers.
+            await self.app(scope, receive, self._with_cookie(send))
+            return
+        if how:
             await self.app(scope, receive, send)
             return
         if scope["type"] == "websocket":
@@ -48,18 +55,35 @@ class AccessMiddleware:
             "<token>' or add ?token=<token> (printed by jaql serve)",
         )
 
-    def _allowed(self, scope) -> bool:
+    def _allowed(self, scope) -> str:
+        """How the request proved it holds the token: "header", "cookie", "query" or ""."""
         headers = dict(scope.get("headers") or [])
         given = headers.get(b"authorization", b"").decode("latin-1")
-        if given.startswith("Bearer ") and hmac.compare_digest(given[7:], self.token):
-            return True
+        if given.startswith("Bearer ") and self._same(given[7:]):
+            return "header"
         cookie = headers.get(b"cookie", b"").decode("latin-1")
         for part in cookie.split(";"):
             name, _, value = part.strip().partition("=")
-            if name == "jaql_token" and hmac.compare_digest(value, self.token):
-                return True
+            if name == COOKIE and self._same(value):
+                return "cookie"
         query = parse_qs(scope.get("query_string", b"").decode("latin-1"))
-        return any(hmac.compare_digest(t, self.token) for t in query.get("token", []))
+        return "query" if any(self._same(t) for t in query.get("token", [])) else ""
+
+    def _same(self, given: str) -> bool:
+        return hmac.compare_digest(given.encode(), self.token.encode())
+
+    def _with_cookie(self, send):
+        cookie = f"{COOKIE}={self.token}; Path=/; HttpOnly; SameSite=Strict".encode()
+
+        async def sending(message):
+            if message["type"] == "http.response.start":
+                message = {
+                    **message,
+                    "headers": [*message.get("headers", []), (b"set-cookie", cookie)],
+                }
+            await send(message)
+
+        return sending
 
 
 class BodyLimitMiddleware:
