@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import itertools
 import json
 import time
 import zipfile
@@ -156,8 +157,9 @@ def test_a_driven_episode_is_logged_line_by_line(client, new_session):
     ]
     assert len(steps) >= len(sent)
     params = MountainCarParams()
-    for previous, record in zip(steps, steps[1:], strict=False):
-        assert record["observation"] == previous["next_observation"]
+    for previous, record in itertools.pairwise(steps):
+        if record["episode"] == previous["episode"]:
+            assert record["observation"] == previous["next_observation"]
     for record in steps:
         assert record["actor"] == "human" and record["phase"] == 1
         assert record["action"][0] in (*sent, 0.0)  # stick x times the force bound; 0 before
