@@ -33,7 +33,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         viewer = _start_viewer(settings)
-        store = SessionStore(settings.data_dir)
+        store = SessionStore(settings.data_dir, settings.save_every)
         for problem in store.load_all():
             log.warning("not restored: %s", problem)
         hub = Hub(viewer)

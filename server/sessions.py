@@ -8,8 +8,11 @@ an episode, removing a mark, changing a learner setting and restoring after a cr
 
 from __future__ import annotations
 
+import json
+import logging
 import math
 import secrets
+import tempfile
 import threading
 import time
 from collections import deque
@@ -22,9 +25,9 @@ import numpy as np
 
 from learner.experiments.runner import evaluate_greedy
 from learner.jaql import Actor, Experience, JaqlAgent, JaqlParams, ValueFunction
-from server.catalog import WORLDS, WorldSpec, build_value_function, stick_action
+from server.catalog import WORLDS, WorldSpec, build_value_function, learner_class, stick_action
 from server.drawing import place_of, scene_of, sight_of
-from server.logs import SessionLog, read_log
+from server.logs import SessionLog, atomic_write_bytes, read_log
 from server.schemas import (
     Counters,
     Evaluation,
@@ -43,6 +46,8 @@ from server.schemas import Session as SessionModel
 from sim.robot.geometry import clearance
 
 LOG_NAME = "log.jsonl"
+STATE_META = "learner.json"  # which saved learner file holds how many log lines
+log = logging.getLogger("jaql.sessions")
 Q_SAMPLES = 31  # actions sampled for the Q-curve plot
 ACTIONS_PER_MARK = 10  # random actions stored with each show-and-tell mark (5.5.3)
 TAKEOVER_THRESHOLD = 0.05  # |stick| above this in phase two: the person takes over
@@ -129,6 +134,8 @@ Listener = Callable[[str], None]  # receives each server message as JSON text
 class Session:
     """One person's lesson: the world, the learner, who drives, and everything logged."""
 
+    save_every = 60.0  # [s] the learner is saved at the first episode end after this long
+
     def __init__(self, directory: Path, header: dict[str, Any]) -> None:
         self.directory = directory
         self.id: str = header["id"]
@@ -169,6 +176,8 @@ class Session:
         self.last_actor = IDLE
         self.last_action: list[float] = [0.0]
         self.last_reward = 0.0
+        self.records = 0  # lines in the log
+        self.last_save = time.monotonic()
 
     # ---- construction ------------------------------------------------------------------
     @classmethod
@@ -208,7 +217,8 @@ class Session:
                 last = {**last, "parameters": record["parameters"]}
         Session.__init__(self, directory, {**header, "parameters": last["parameters"]})
         with self.lock:
-            self._replay(records)
+            self._replay(records, use_saved=True)
+            self._apply_layout()
             self._start_episode()
 
     # ---- the learner, rebuilt from the log -------------------------------------------------
@@ -231,27 +241,30 @@ class Session:
         )
         self.demonstrator = None
 
-    def _replay(self, records: Iterable[dict]) -> None:
-        """Put the learner and the counters where the log says they are."""
+    def _replay(self, records: Iterable[dict], use_saved: bool = False) -> None:
+        """Put the learner and the counters where the log says they are: every line counts,
+        but lines the saved learner already holds are not learned again."""
         records = list(records)
         removed = {r["id"] for r in records if r.get("kind") == "mark_removed"}
         discarded = {r["episode"] for r in records if r.get("kind") == "discard"}
         self._reset_counters()
         self._rebuild_learner()
         self.discarded = discarded
-        for record in records:
-            self._replay_one(record, removed)
+        known = self._load_state(records) if use_saved else 0
+        for index, record in enumerate(records):
+            self._replay_one(record, removed, learn=index >= known)
+        self.records = len(records)
         self.episode = self.episodes_done
 
-    def _replay_one(self, record: dict, removed: set[int]) -> None:
+    def _replay_one(self, record: dict, removed: set[int], learn: bool = True) -> None:
         kind = record.get("kind")
         if kind == "step":
             self.total_steps += 1
-            if record["learned"] and record["episode"] not in self.discarded:
+            if learn and record["learned"] and record["episode"] not in self.discarded:
                 self.agent.observe(_experience(record))
         elif kind == "episode_end":
             self.episodes_done = record["episode"] + 1
-            if record["episode"] not in self.discarded:
+            if learn and record["episode"] not in self.discarded:
                 self.agent.end_episode()
         elif kind == "mark" and record["id"] not in removed:
             mark = MarkRecord(
@@ -261,7 +274,9 @@ class Session:
                 record["observation"],
                 record["actions"],
             )
-            self._apply_mark(mark)
+            self._apply_mark(mark, learn)
+        elif kind == "world":
+            self.layout = {k: v for k, v in record.items() if k != "kind"}
         elif kind == "mark":
             self.next_mark = max(self.next_mark, record["id"] + 1)
         elif kind == "evaluation":
@@ -269,17 +284,75 @@ class Session:
         elif kind == "phase":
             self.phase, self.driver = record["phase"], record["driver"]
 
-    def _apply_mark(self, mark: MarkRecord) -> None:
+    def _apply_mark(self, mark: MarkRecord, learn: bool = True) -> None:
         """Show-and-tell (5.5.3): the place, paired with random actions, gets the reward as a
         terminal value; the reward also widens the learner's reward range."""
-        self.value_function.observe_reward(mark.reward)
-        for action in mark.actions:
-            self.value_function.add_point(np.array(mark.observation), np.array(action), mark.reward)
+        if learn:
+            self.value_function.observe_reward(mark.reward)
+            for action in mark.actions:
+                observation, action = np.array(mark.observation), np.array(action)
+                self.value_function.add_point(observation, action, mark.reward)
         self.marks.append(mark)
         self.next_mark = max(self.next_mark, mark.id + 1)
 
     def _record(self, record: dict[str, Any]) -> None:
         self.log.append(record)
+        self.records += 1
+
+    # ---- saved learner state (restores without replaying the whole log) -----------------
+    def save_state(self) -> bool:
+        """Save the learner atomically, when nothing is waiting in the reverse cache: the
+        state is then exactly that of the log's first `records` lines. A new file, then the
+        pointer to it, then the old file goes: a crash at any moment leaves a valid pair."""
+        with self.lock:
+            self.agent.work()
+            if self.agent.cache:
+                return False
+            self.log.sync()
+            name = f"learner-{self.records}.npz"
+            atomic_write_bytes(self.directory / name, _saved_bytes(self.value_function))
+            meta = {
+                "file": name,
+                "records": self.records,
+                "backups": self.agent.backups,
+                "parameters": self.parameters.model_dump(),
+            }
+            atomic_write_bytes(self.directory / STATE_META, json.dumps(meta).encode())
+            for old in self.directory.glob("learner-*.npz"):
+                if old.name != name:
+                    old.unlink(missing_ok=True)
+            self.last_save = time.monotonic()
+            return True
+
+    def _load_state(self, records: list[dict]) -> int:
+        """Put the saved learner in place if it fits this log; returns the number of log
+        lines it already holds (0: replay everything)."""
+        path = self.directory / STATE_META
+        if not path.exists():
+            return 0
+        try:
+            meta = json.loads(path.read_text())
+            saved = Parameters(**meta["parameters"])
+            count = int(meta["records"])
+            if not self._state_fits(saved, count, records):
+                return 0
+            loaded = learner_class(self.learner).load(self.directory / Path(meta["file"]).name)
+        except (OSError, ValueError, KeyError, TypeError) as error:
+            log.warning(
+                "session %s: saved learner not used (%s); replaying the log", self.id, error
+            )
+            return 0
+        self.value_function = self.agent.value_function = loaded
+        self.agent.backups = int(meta["backups"])
+        return count
+
+    def _state_fits(self, saved: Parameters, count: int, records: list[dict]) -> bool:
+        if not 0 < count <= len(records):
+            return False
+        if any(getattr(saved, k) != getattr(self.parameters, k) for k in LEARNER_SETTINGS):
+            return False
+        rewrites = ("discard", "mark_removed")  # they change what earlier lines taught
+        return not any(r.get("kind") in rewrites for r in records[count:])
 
     # ---- episodes ----------------------------------------------------------------------
     def _start_options(self, place: list[float] | None) -> dict[str, Any] | None:
@@ -416,6 +489,8 @@ class Session:
             )
             if synchronous and self.learning:
                 self.agent.work()
+            if time.monotonic() - self.last_save >= self.save_every:
+                self.save_state()
             self._start_episode()
         return messages
 
@@ -544,7 +619,7 @@ class Session:
         with self.lock:
             self.running = False
             self._record({"kind": "stop"})
-            self.log.sync()
+            self.save_state()
 
     def set_phase(self, phase: int, driver: str) -> Event:
         with self.lock:
@@ -620,7 +695,9 @@ class Session:
             records = read_log(self.directory / LOG_NAME).records
             self._replay(records)
             self.phase, self.driver, self.running, self.learning = phase, driver, running, learning
+            self._apply_layout()
             self._start_episode()
+            self.save_state()  # the old saved state no longer matches the log
             return [
                 Event(type="event", kind="rebuilt", data={"points": len(self.value_function)}),
                 self.scene(),
@@ -658,15 +735,21 @@ class Session:
             if len(edit.obstacles) != n or any(len(c) != 2 for c in edit.obstacles):
                 raise SessionError(f"obstacles must be {n} [x, y] pairs, got {edit.obstacles}")
             self.layout["obstacles"] = [list(c) for c in edit.obstacles]
-        layout = {
+        self.layout = {
             "goal": base.goal.tolist(),
             "obstacles": base.geometry.circles[:, :2].tolist(),
             **self.layout,
         }
-        base.goal = np.array(layout["goal"], dtype=float)
+        self._apply_layout()
+
+    def _apply_layout(self) -> None:
+        """Put the goal and obstacles a person set into the obstacle world."""
+        if self.world != "obstacles" or not self.layout:
+            return
+        base = self.env.unwrapped
+        base.goal = np.array(self.layout["goal"], dtype=float)
         base.odometry_goal = base.goal.copy()
-        base._set_obstacles(layout["obstacles"])
-        self.layout = layout
+        base._set_obstacles(self.layout["obstacles"])
 
     def _no_job(self, what: str) -> None:
         if self.job is not None:
@@ -889,7 +972,17 @@ class Session:
             self.running = False
             if self.job is not None:
                 self.job.cancel.set()
+            else:
+                self.save_state()
             self.log.close()
+
+
+def _saved_bytes(value_function: ValueFunction) -> bytes:
+    """The learner's .npz as bytes (the approximators save to a path)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "learner.npz"
+        value_function.save(path)
+        return path.read_bytes()
 
 
 def _experience(record: dict) -> Experience:

@@ -40,7 +40,8 @@ class SessionStore:
     """The sessions of one data dir. Directory names are ids this store made; no path is
     ever built from what a client sent."""
 
-    def __init__(self, data_dir: Path) -> None:
+    def __init__(self, data_dir: Path, save_every: float = 60.0) -> None:
+        Session.save_every = save_every
         self.root = Path(data_dir) / "sessions"
         self.root.mkdir(parents=True, exist_ok=True)
         self.sessions: dict[str, Session] = {}

@@ -1,0 +1,159 @@
+"""Nothing lost: saved learner plus log tail equals a full replay, and SIGKILL loses little."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from websockets.sync.client import connect
+
+from server.logs import read_log
+from server.sessions import LOG_NAME, STATE_META, Session
+from tests.e2e.conftest import ROOT, free_port, wait_until_up
+from tests.server.conftest import make_client, wait_job
+
+
+def predictions(session: Session, seed: int = 0) -> np.ndarray:
+    box, actions = session.env.observation_space, session.env.action_space
+    rng = np.random.default_rng(seed)
+    states = rng.uniform(box.low, box.high, size=(60, box.shape[0]))
+    chosen = rng.uniform(actions.low, actions.high, size=(60, actions.shape[0]))
+    return session.value_function.predict(states, chosen).values
+
+
+def full_replay(directory: Path, scratch: Path) -> Session:
+    """The session rebuilt from its log alone (the saved learner removed)."""
+    copy = scratch / directory.name
+    shutil.copytree(directory, copy)
+    (copy / STATE_META).unlink(missing_ok=True)
+    return Session.restore(copy)
+
+
+def test_saved_learner_plus_the_logs_tail_equals_a_full_replay(tmp_path):
+    with make_client(tmp_path / "data", save_every=0.001) as client:
+        sid = client.post("/api/sessions", json={"world": "line-car"}).json()["id"]
+        job = client.post(f"/api/sessions/{sid}/train", json={"runs": 2}).json()
+        wait_job(client, sid, job["id"])
+        directory = client.app.state.store.get(sid).directory
+        early = _saved_files(directory, tmp_path / "early")
+        # learning after that save: a mark and a third run, only in the log's tail
+        client.post(f"/api/sessions/{sid}/marks", json={"reward": 1.0, "place": [0.2, 0.0]})
+        job = client.post(f"/api/sessions/{sid}/train", json={"runs": 1}).json()
+        wait_job(client, sid, job["id"])
+    # as if the server had crashed after the early save: put those files back
+    for old in directory.glob("learner*"):
+        old.unlink()
+    for saved in early.iterdir():
+        shutil.copy(saved, directory / saved.name)
+    saved_at = json.loads((directory / STATE_META).read_text())["records"]
+    records = read_log(directory / LOG_NAME).records
+    assert 0 < saved_at < len(records)
+    restored = Session.restore(directory)
+    replayed = full_replay(directory, tmp_path)
+    assert np.array_equal(predictions(restored), predictions(replayed))
+    assert len(restored.value_function) == len(replayed.value_function)
+    assert restored.counters() == replayed.counters()
+
+
+def _saved_files(directory: Path, keep: Path) -> Path:
+    keep.mkdir()
+    for saved in directory.glob("learner*"):
+        shutil.copy(saved, keep / saved.name)
+    return keep
+
+
+def test_a_broken_saved_learner_falls_back_to_the_log(tmp_path):
+    with make_client(tmp_path / "data", save_every=0.001) as client:
+        sid = client.post("/api/sessions", json={"world": "line-car"}).json()["id"]
+        job = client.post(f"/api/sessions/{sid}/train", json={"runs": 1}).json()
+        wait_job(client, sid, job["id"])
+        directory = client.app.state.store.get(sid).directory
+        expected = predictions(client.app.state.store.get(sid))
+    meta = json.loads((directory / STATE_META).read_text())
+    (directory / meta["file"]).write_bytes(b"not an npz")
+    assert np.array_equal(predictions(Session.restore(directory)), expected)
+
+
+@pytest.mark.slow
+def test_sigkill_while_driving_loses_at_most_the_last_second(tmp_path):
+    """Kill the real server mid-lesson; the log reads back, the session is listed again
+    and its restored learner predicts what a learner replayed from the log predicts."""
+    port, data = free_port(), tmp_path / "data"
+    command = [
+        sys.executable,
+        "-c",
+        "from server.cli import main; raise SystemExit(main())",
+        "serve",
+        "--port",
+        str(port),
+        "--data-dir",
+        str(data),
+        "--no-viewer",
+    ]
+    process = subprocess.Popen(command, cwd=ROOT, start_new_session=True)
+    url = f"http://127.0.0.1:{port}"
+    try:
+        wait_until_up(f"{url}/api/worlds", process)
+        sid = _post(
+            url,
+            "/api/sessions",
+            {"world": "mountain-car", "parameters": {"speed": 4.0, "deadman": 5.0}},
+        )["id"]
+        _post(url, f"/api/sessions/{sid}/start", {})
+        seen = _drive(f"ws://127.0.0.1:{port}/api/sessions/{sid}/ws", seconds=2.5)
+        os.kill(process.pid, signal.SIGKILL)
+        process.wait(timeout=10)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    directory = data / "sessions" / sid
+    steps = [r for r in read_log(directory / LOG_NAME).records if r["kind"] == "step"]
+    # frames report steps already logged; at 80 steps/s one second is 80 steps
+    assert len(steps) >= seen - 80 and seen > 100
+    with make_client(data) as client:
+        assert sid in {s["id"] for s in client.get("/api/sessions").json()}
+        restored = client.app.state.store.get(sid)
+        assert restored.total_steps == len(steps)
+        expected = predictions(restored)
+    replayed = full_replay(directory, tmp_path)
+    assert np.array_equal(expected, predictions(replayed))
+
+
+def _post(url: str, path: str, body: dict) -> dict:
+    import urllib.request
+
+    request = urllib.request.Request(
+        f"{url}{path}", data=json.dumps(body).encode(), headers={"content-type": "application/json"}
+    )
+    with urllib.request.urlopen(request, timeout=10) as answer:
+        return json.loads(answer.read())
+
+
+def _drive(ws_url: str, seconds: float) -> int:
+    """Pump the car for a while; returns the most steps any frame reported."""
+    steps, seq, end = 0, 0, time.monotonic() + seconds
+    with connect(ws_url) as ws:
+        while time.monotonic() < end:
+            seq += 1
+            ws.send(
+                json.dumps(
+                    {"type": "command", "v": 1, "seq": seq, "x": 1.0 if seq % 40 < 20 else -1.0}
+                )
+            )
+            deadline = time.monotonic() + 0.05
+            while time.monotonic() < deadline:
+                try:
+                    message = json.loads(ws.recv(timeout=max(0.0, deadline - time.monotonic())))
+                except TimeoutError:
+                    break
+                if message["type"] == "state":
+                    steps = max(steps, message["counters"]["steps"])
+    return steps
