@@ -34,7 +34,9 @@ def build_parser() -> argparse.ArgumentParser:
     serve.set_defaults(run=run_serve, json=None)
     bench = commands.add_parser("bench", help="reproduce a figure or table of the dissertation")
     benches = bench.add_subparsers(dest="bench", required=True, metavar="NAME")
-    for entry in all_benches():
+    from server.benches import SERVER_BENCHES  # lazily: the benches need the server's packages
+
+    for entry in [*all_benches(), *SERVER_BENCHES]:
         sub = benches.add_parser(entry.name, help=entry.help, description=entry.help)
         sub.add_argument("--json", type=Path, metavar="PATH", help="write the figures as JSON")
         entry.add_arguments(sub)

@@ -60,9 +60,9 @@ def scene_of(world: str, env) -> Scene:
         goal = [base.goal_x, p.length]
     else:
         goal = [*base.goal.tolist(), base.params.goal_radius]
-        xs = [base.goal[0], base.pose[0]] + [c[0] for c in circles]
-        ys = [base.goal[1], base.pose[1]] + [c[1] for c in circles]
-        bounds = [min(xs) - 1.0, max(xs) + 1.0, min(ys) - 1.0, max(ys) + 1.0]
+        reach = base.params.give_up_distance  # past this the episode ends: the arena
+        gx, gy = base.goal
+        bounds = [gx - reach, gx + reach, gy - reach, gy + reach]
     return Scene(
         type="scene",
         world=world,

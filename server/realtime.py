@@ -15,8 +15,11 @@ from server.sessions import Session
 
 log = logging.getLogger("jaql.realtime")
 QUEUE_LIMIT = 256  # messages waiting for one slow client before the oldest are dropped
-BACKUP_SHARE = 0.6  # of a control period that one step and its backups may use
+DECIDE_SHARE = 0.8  # of a period a decision may take before the safe action replaces it
 Q_EVERY = 0.1  # [s] the Q curve is computed at most this often (a plot, not the control)
+CATCH_UP_STEPS, CATCH_UP_TIME = 5, 0.25  # behind by more than both: reset the schedule
+LANE_SLICE = 0.008  # [s] backups per turn of the learning lane
+LANE_REST = 0.006  # [s] the lane pauses this long between turns: control steps come first
 
 
 class Hub:
@@ -29,6 +32,8 @@ class Hub:
         self.queues: dict[str, set[asyncio.Queue[str]]] = defaultdict(set)
         self.tasks: dict[str, asyncio.Task] = {}
         self.dropped = 0  # frames dropped for slow clients
+        self.learners: dict[str, Session] = {}  # sessions the learning lane serves
+        self.lane: asyncio.Task | None = None
 
     def bind(self, loop: asyncio.AbstractEventLoop) -> None:
         self.loop = loop
@@ -97,6 +102,32 @@ class Hub:
         task = self.tasks.get(session.id)
         if session.running and (task is None or task.done()):
             self.tasks[session.id] = self.loop.create_task(self._control(session))
+        self.learners[session.id] = session
+        if self.lane is None or self.lane.done():
+            self.lane = self.loop.create_task(self._learning_lane())
+
+    def forget(self, session_id: str) -> None:
+        """A deleted session: the lane stops serving it."""
+        self.learners.pop(session_id, None)
+
+    async def _learning_lane(self) -> None:
+        """One lane does every session's backups, a short slice at a time, so learning
+        never delays a control step for long and eight sessions' learning cannot take
+        more than one core between them; under load, learning lags (pending grows)."""
+        while True:
+            busy = [s for s in list(self.learners.values()) if s.wants_learning]
+            if not busy:
+                await asyncio.sleep(0.02)
+                continue
+            for session in busy:
+                try:
+                    events = await asyncio.to_thread(session.learn_slice, LANE_SLICE)
+                except Exception:  # one session's failure must not stop the others' learning
+                    log.exception("learning lane: session %s failed; it is left out", session.id)
+                    self.forget(session.id)
+                    continue
+                self.publish(session, events)
+                await asyncio.sleep(LANE_REST)
 
     async def _control(self, session: Session) -> None:
         """Step the world at its own period over the speed factor, in real time."""
@@ -106,21 +137,25 @@ class Hub:
             period = session.spec.info.period / session.parameters.speed
             started = time.monotonic()
             with_q = started - last_q >= Q_EVERY
-            messages = await asyncio.to_thread(session.tick, started, BACKUP_SHARE * period, with_q)
+            deadline = started + DECIDE_SHARE * period
+            overruns = session.overruns
+            messages = await asyncio.to_thread(session.tick, started, deadline, with_q)
             if with_q:
                 last_q = started
-            if time.monotonic() - started > period:
-                session.overruns += 1
+            if time.monotonic() - started > period and session.overruns == overruns:
+                session.overruns += 1  # a missed deadline (the safe action counts itself)
             self.publish(session, messages)
             next_time += period
             delay = next_time - time.monotonic()
-            if delay < -period:  # far behind (a stall): carry on, do not burst to catch up
+            # A late step is made up at once, so simulated time keeps pace; only after a
+            # real stall is the schedule reset (rather than a burst of catch-up steps).
+            if delay < -max(CATCH_UP_STEPS * period, CATCH_UP_TIME):
                 next_time, delay = time.monotonic(), 0.0
             await asyncio.sleep(max(delay, 0.0))
         self.publish(session, [session.frame(with_q=False)])
 
     async def stop_all(self) -> None:
-        tasks = [t for t in self.tasks.values() if not t.done()]
+        tasks = [t for t in [*self.tasks.values(), self.lane] if t is not None and not t.done()]
         for task in tasks:
             task.cancel()
         await asyncio.gather(*tasks, return_exceptions=True)

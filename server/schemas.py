@@ -39,7 +39,7 @@ class WorldInfo(Strict):
     stick: str  # what the joystick does in this world
     drivers: list[str]  # supplied policies that can drive phase one
     parameters: list[ParameterInfo]  # world options (n_obstacles, corridor size)
-    value_dims: tuple[int, int]  # default state dimensions of the value map
+    value_dims: Annotated[list[int], Field(min_length=2, max_length=2)]  # value-map default
 
 
 class LearnerInfo(Strict):
@@ -113,7 +113,7 @@ class Session(Strict):
     learner: LearnerId
     parameters: Parameters  # resolved: every field set
     phase: Literal[1, 2]
-    driver: str  # "human" or a supplied policy's name (phase one)
+    driver: str  # phase one: "human" or a supplied policy's name; phase two: "learner"
     running: bool
     learning: bool
     episode: int  # the current episode's number
@@ -188,14 +188,25 @@ class WorldEdit(Strict):
 
 
 class ValueGrid(Strict):
-    dims: tuple[int, int]
-    names: tuple[str, str]
+    dims: Annotated[list[int], Field(min_length=2, max_length=2)]
+    names: Annotated[list[str], Field(min_length=2, max_length=2)]
     x: list[float]  # grid values along dims[0]
     y: list[float]  # along dims[1]
     value: list[list[float]]  # [len(y)][len(x)] max_a Q
     greedy: list[list[float]]  # the greedy action (first action component)
     known: list[list[bool]]  # whether that value was a confident prediction
     state: list[float]  # the current observation (the other dimensions are held at it)
+
+
+class EpisodeSummary(Strict):
+    episode: int
+    phase: int | None  # None for logs written before the field existed
+    steps: int
+    # "return" is a Python keyword: the field is episode_return, sent as "return"
+    episode_return: float = Field(alias="return")
+    success: bool
+    reason: str
+    discarded: bool
 
 
 class EpisodeTrace(Strict):

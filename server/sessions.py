@@ -49,6 +49,7 @@ LOG_NAME = "log.jsonl"
 STATE_META = "learner.json"  # which saved learner file holds how many log lines
 log = logging.getLogger("jaql.sessions")
 Q_SAMPLES = 31  # actions sampled for the Q-curve plot
+GRID_CHUNK = 64  # value-map states per greedy search under the lock
 ACTIONS_PER_MARK = 10  # random actions stored with each show-and-tell mark (5.5.3)
 TAKEOVER_THRESHOLD = 0.05  # |stick| above this in phase two: the person takes over
 LEARNER_SETTINGS = (
@@ -67,6 +68,7 @@ LEARNER_SETTINGS = (
 )  # changing one of these rebuilds the learner from the log
 HUMAN = "human"
 IDLE = "idle"  # nobody acts: a robot whose deadman holds it still
+SAFE = "safe"  # the learner overran the step: the supplied policy's action, or stop
 
 
 class SessionError(ValueError):
@@ -151,6 +153,7 @@ class Session:
         self.command = Command()
         self.phase, self.driver = 1, HUMAN
         self.running, self.learning = False, True
+        self.closed = False  # deleted or shut down: nothing more is written
         self.job: TrainJob | None = None  # the job running now
         self.last_job: TrainJob | None = None  # the newest job, running or ended
         self._reset_counters()
@@ -169,6 +172,7 @@ class Session:
         self.next_mark = 1
         self.evaluations: list[dict[str, Any]] = []
         self.discarded: set[int] = set()
+        self.episode_list: list[dict[str, Any]] = []  # one summary per finished episode
         self.pending_reward = 0.0
         self.pending_end = False
         self.taken_over = False
@@ -178,6 +182,9 @@ class Session:
         self.last_reward = 0.0
         self.records = 0  # lines in the log
         self.last_save = time.monotonic()
+        self.save_due = False
+        self.release_point: int | None = 0  # log lines whose learning is all done
+        self.backups_since_event = 0
 
     # ---- construction ------------------------------------------------------------------
     @classmethod
@@ -253,7 +260,8 @@ class Session:
         known = self._load_state(records) if use_saved else 0
         for index, record in enumerate(records):
             self._replay_one(record, removed, learn=index >= known)
-        self.records = len(records)
+            self.records = index + 1
+            self._note_release(mark=record.get("kind") == "mark")
         self.episode = self.episodes_done
 
     def _replay_one(self, record: dict, removed: set[int], learn: bool = True) -> None:
@@ -264,6 +272,7 @@ class Session:
                 self.agent.observe(_experience(record))
         elif kind == "episode_end":
             self.episodes_done = record["episode"] + 1
+            self.episode_list.append(_summary(record))
             if learn and record["episode"] not in self.discarded:
                 self.agent.end_episode()
         elif kind == "mark" and record["id"] not in removed:
@@ -295,6 +304,15 @@ class Session:
         self.marks.append(mark)
         self.next_mark = max(self.next_mark, mark.id + 1)
 
+    def _note_release(self, mark: bool = False) -> None:
+        """Track the last log line up to which everything is learned and nothing later is:
+        a saved learner must be exactly the replay of a log prefix. A mark learned while
+        steps wait on the stack breaks that until the stack is released again."""
+        if not self.agent.cache:
+            self.release_point = self.records
+        elif mark:
+            self.release_point = None
+
     def _record(self, record: dict[str, Any]) -> None:
         self.log.append(record)
         self.records += 1
@@ -305,15 +323,19 @@ class Session:
         state is then exactly that of the log's first `records` lines. A new file, then the
         pointer to it, then the old file goes: a crash at any moment leaves a valid pair."""
         with self.lock:
-            self.agent.work()
-            if self.agent.cache:
+            if self.closed:
                 return False
+            self.agent.work()
+            count = self.records if not self.agent.cache else self.release_point
+            if count is None:
+                return False  # a mark came while steps were stacked: wait for a release
             self.log.sync()
-            name = f"learner-{self.records}.npz"
+            self.save_due = False
+            name = f"learner-{count}.npz"
             atomic_write_bytes(self.directory / name, _saved_bytes(self.value_function))
             meta = {
                 "file": name,
-                "records": self.records,
+                "records": count,
                 "backups": self.agent.backups,
                 "parameters": self.parameters.model_dump(),
             }
@@ -394,19 +416,20 @@ class Session:
         return policy
 
     def _end_episode(self, success: bool, reason: str) -> Event:
-        if self.learning:
-            self.agent.queue_episode_end()
-        self._record(
-            {
-                "kind": "episode_end",
-                "episode": self.episode,
-                "steps": self.step_in_episode,
-                "return": self.episode_return,
-                "success": success,
-                "reason": reason,
-            }
-        )
+        self.agent.queue_episode_end()  # as the replay does: the stack holds learned steps only
+        record = {
+            "kind": "episode_end",
+            "episode": self.episode,
+            "phase": self.phase,
+            "steps": self.step_in_episode,
+            "return": self.episode_return,
+            "success": success,
+            "reason": reason,
+        }
+        self._record(record)
+        self.episode_list.append(_summary(record))
         self.log.sync()
+        self._note_release()
         event = Event(
             type="event",
             kind="episode",
@@ -477,6 +500,7 @@ class Session:
         )
         if self.learning:
             (self.agent.observe if synchronous else self.agent.queue)(experience)
+            self._note_release()
         self.total_steps += 1
         self.step_in_episode += 1
         self.episode_return += reward
@@ -490,7 +514,10 @@ class Session:
             if synchronous and self.learning:
                 self.agent.work()
             if time.monotonic() - self.last_save >= self.save_every:
-                self.save_state()
+                if synchronous:
+                    self.save_state()
+                else:
+                    self.save_due = True  # the learning lane saves once the backlog is done
             self._start_episode()
         return messages
 
@@ -504,33 +531,58 @@ class Session:
         found = self.value_function.predict(observation[None, :], action[None, :])
         return float(found.values[0]), bool(found.source[0] == 0)
 
-    def tick(self, now: float, budget: float, with_q: bool = True) -> list[Any]:
-        """One real-time step (called by the control loop): act, step, learn as time allows;
-        returns the messages to send."""
+    def tick(self, now: float, deadline: float, with_q: bool = True) -> list[Any]:
+        """One real-time step (called by the control loop): act and step; the learning
+        lane does the backups afterwards. A decision that overruns the step's deadline is
+        replaced by the safe action (the supplied policy's, or stop). Returns the messages."""
         with self.lock:
-            if not self.running or self.job is not None:
+            if not self.running or self.job is not None or self.closed:
                 return []
             started = time.monotonic()
             action, actor = self.choose(now)
+            if action is not None and actor != HUMAN and time.monotonic() > deadline:
+                action, actor = self.safe_action(), SAFE
+                self.overruns += 1
             messages = [] if action is None else self.advance(action, actor, synchronous=False)
             if action is None:
                 self.last_actor, self.last_action = IDLE, [0.0]
-            backups = 0
-            if self.agent.backlog:
-                backups = self.agent.work(deadline=started + budget)
-                if not self.agent.backlog:
-                    messages.append(Event(type="event", kind="backup", data={"count": backups}))
             self.step_times.append(now)
             deadman = action is None or not self._fresh(now)
             frame = self.frame(deadman=deadman, with_q=with_q)
             # latency: from reading the command at the step's start to the frame being ready
             frame.latency = round(1000 * (time.monotonic() - started), 3)
-            frame.command_age = (
-                round(1000 * max(0.0, started - self.command.received), 3)
-                if self.command.seq >= 0
-                else 0.0
-            )
+            age = started - self.command.received if self.command.seq >= 0 else 0.0
+            frame.command_age = round(1000 * max(0.0, age), 3)
             return [*messages, frame]
+
+    def safe_action(self) -> np.ndarray:
+        """What the world gets when the learner is too slow: the supplied policy's action
+        where there is one, else the zero (stop turning, no force) action."""
+        policy = self.agent.supplied_policy
+        if policy is not None:
+            return _safe_action(policy(self.observation), self.env)
+        return np.zeros(self.env.action_space.shape)
+
+    def learn_slice(self, seconds: float) -> list[Any]:
+        """Backups for up to `seconds` (the learning lane's turn); a due save once the
+        backlog is empty. Returns an event when the backlog has just been worked off."""
+        with self.lock:
+            if self.closed:
+                return []
+            if not self.agent.backlog:
+                if self.save_due:
+                    self.save_state()
+                return []
+            done = self.agent.work(deadline=time.monotonic() + seconds)
+            self.backups_since_event += done
+            if self.agent.backlog:
+                return []
+            count, self.backups_since_event = self.backups_since_event, 0
+            return [Event(type="event", kind="backup", data={"count": count})]
+
+    @property
+    def wants_learning(self) -> bool:
+        return not self.closed and (bool(self.agent.backlog) or self.save_due)
 
     def _fresh(self, now: float) -> bool:
         return now - self.command.received <= self.parameters.deadman
@@ -566,7 +618,9 @@ class Session:
             greedy_value=float(greedy.values[0]),
         )
 
-    def frame(self, deadman: bool = False, done: bool = False, with_q: bool = True) -> StateFrame:
+    def frame(
+        self, deadman: bool | None = None, done: bool = False, with_q: bool = True
+    ) -> StateFrame:
         period = self.spec.info.period
         return StateFrame(
             type="state",
@@ -590,7 +644,9 @@ class Session:
             latency=0.0,
             command_age=0.0,
             command_seq=self.command.seq,
-            deadman=deadman,
+            deadman=(not self.running or not self._fresh(time.monotonic()))
+            if deadman is None
+            else deadman,
         )
 
     def scene(self) -> Scene:
@@ -772,6 +828,7 @@ class Session:
             )
             self._record({"kind": "mark", **mark.__dict__})
             self._apply_mark(mark)
+            self._note_release(mark=True)
             return mark.model()
 
     def _observation_at(self, place: list[float]) -> np.ndarray:
@@ -811,6 +868,10 @@ class Session:
                 raise SessionError(f"episode {episode} is already discarded")
             self._record({"kind": "discard", "episode": episode})
             return self.rebuild()
+
+    def episodes(self) -> list[dict[str, Any]]:
+        with self.lock:
+            return [{**e, "discarded": e["episode"] in self.discarded} for e in self.episode_list]
 
     def episode_trace(self, episode: int) -> dict[str, Any]:
         with self.lock:
@@ -907,31 +968,46 @@ class Session:
             return evaluation
 
     def value_grid(self, dims: tuple[int, int], resolution: int) -> ValueGrid:
-        """max_a Q over two observation dimensions, the others held at the current state."""
+        """max_a Q over two observation dimensions, the others held at the current state.
+        Computed in chunks, the lock taken per chunk, so the control loop steps between
+        them (a plot may mix values from a few steps apart; the control never waits long)."""
         with self.lock:
             box = self.env.observation_space
             n = box.shape[0]
             if dims[0] == dims[1] or not all(0 <= d < n for d in dims):
                 raise SessionError(f"dims must be two different indices in 0..{n - 1}, got {dims}")
-            xs = np.linspace(box.low[dims[0]], box.high[dims[0]], resolution)
-            ys = np.linspace(box.low[dims[1]], box.high[dims[1]], resolution)
-            gx, gy = np.meshgrid(xs, ys)  # (resolution, resolution): rows follow y
-            states = np.repeat(self.observation[None, :], gx.size, axis=0)
-            states[:, dims[0]], states[:, dims[1]] = gx.ravel(), gy.ravel()
-            found = self.value_function.greedy_many(states)
-            sources = self.value_function.predict(states, found.actions).source
-            shape = (resolution, resolution)
-            names = self.spec.info.observation
-            return ValueGrid(
-                dims=dims,
-                names=(names[dims[0]], names[dims[1]]),
-                x=_floats(xs),
-                y=_floats(ys),
-                value=np.round(found.values.reshape(shape), 5).tolist(),
-                greedy=np.round(found.actions[:, 0].reshape(shape), 4).tolist(),
-                known=(sources == 0).reshape(shape).tolist(),
-                state=_floats(self.observation),
-            )
+            held = self.observation.copy()
+        xs = np.linspace(box.low[dims[0]], box.high[dims[0]], resolution)
+        ys = np.linspace(box.low[dims[1]], box.high[dims[1]], resolution)
+        gx, gy = np.meshgrid(xs, ys)  # (resolution, resolution): rows follow y
+        states = np.repeat(held[None, :], gx.size, axis=0)
+        states[:, dims[0]], states[:, dims[1]] = gx.ravel(), gy.ravel()
+        values, actions, known = self._greedy_in_chunks(states)
+        shape = (resolution, resolution)
+        names = self.spec.info.observation
+        return ValueGrid(
+            dims=list(dims),
+            names=[names[dims[0]], names[dims[1]]],
+            x=_floats(xs),
+            y=_floats(ys),
+            value=np.round(values.reshape(shape), 5).tolist(),
+            greedy=np.round(actions.reshape(shape), 4).tolist(),
+            known=known.reshape(shape).tolist(),
+            state=_floats(held),
+        )
+
+    def _greedy_in_chunks(self, states: np.ndarray) -> tuple[np.ndarray, ...]:
+        values, actions, known = [], [], []
+        for start in range(0, len(states), GRID_CHUNK):
+            chunk = states[start : start + GRID_CHUNK]
+            with self.lock:
+                found = self.value_function.greedy_many(chunk)
+                sources = self.value_function.predict(chunk, found.actions).source
+            values.append(found.values)
+            actions.append(found.actions[:, 0])
+            known.append(sources == 0)
+            time.sleep(0)  # let a waiting control step take the lock
+        return np.concatenate(values), np.concatenate(actions), np.concatenate(known)
 
     # ---- views -------------------------------------------------------------------------
     def model(self) -> SessionModel:
@@ -969,11 +1045,14 @@ class Session:
 
     def close(self) -> None:
         with self.lock:
+            if self.closed:
+                return
             self.running = False
             if self.job is not None:
                 self.job.cancel.set()
             else:
                 self.save_state()
+            self.closed = True
             self.log.close()
 
 
@@ -983,6 +1062,11 @@ def _saved_bytes(value_function: ValueFunction) -> bytes:
         path = Path(tmp) / "learner.npz"
         value_function.save(path)
         return path.read_bytes()
+
+
+def _summary(record: dict) -> dict[str, Any]:
+    keys = ("episode", "phase", "steps", "return", "success", "reason")
+    return {key: record.get(key) for key in keys}
 
 
 def _experience(record: dict) -> Experience:

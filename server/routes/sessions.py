@@ -11,6 +11,7 @@ from fastapi.concurrency import run_in_threadpool
 from server.deps import HubDep, SessionDep, SettingsDep, StoreDep
 from server.logs import BundleError
 from server.schemas import (
+    EpisodeSummary,
     EpisodeTrace,
     ErrorBody,
     Evaluation,
@@ -83,7 +84,8 @@ def get_session(session: SessionDep) -> Session:
 
 
 @router.delete("/{session_id}", status_code=204, responses=ERRORS)
-def delete_session(session: SessionDep, store: StoreDep) -> Response:
+def delete_session(session: SessionDep, store: StoreDep, hub: HubDep) -> Response:
+    hub.forget(session.id)
     store.delete(session.id)
     return Response(status_code=204)
 
@@ -215,6 +217,12 @@ def value(
     """max_a Q over two observation dimensions (the others at the current state)."""
     first, second = (int(d) for d in dims.split(","))
     return session.value_grid((first, second), resolution)
+
+
+@router.get("/{session_id}/episodes", responses=ERRORS)
+def list_episodes(session: SessionDep) -> list[EpisodeSummary]:
+    """Every finished episode: its phase, steps, return, how it ended, whether discarded."""
+    return [EpisodeSummary(**e) for e in session.episodes()]
 
 
 @router.get("/{session_id}/episodes/{episode}", responses=ERRORS)

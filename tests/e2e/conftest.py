@@ -10,6 +10,7 @@ import sys
 import time
 import urllib.request
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -53,13 +54,22 @@ def wait_until_up(url: str, process: subprocess.Popen, limit: float = 30.0) -> N
     raise RuntimeError(f"jaql serve did not answer at {url} within {limit} s")
 
 
-@pytest.fixture(scope="module")
-def server(tmp_path_factory) -> Iterator[str]:
-    """The studio in its own process, on a free loopback port; stopped after the module."""
+@contextmanager
+def start_server(data_dir: Path, viewer: bool = True) -> Iterator[str]:
+    """`jaql serve` in its own process on a free loopback port; its URL. Stopped on exit."""
     port = free_port()
-    data_dir = tmp_path_factory.mktemp("jaql-data")
-    command = [sys.executable, "-c", "from server.cli import main; raise SystemExit(main())",
-               "serve", "--port", str(port), "--data-dir", str(data_dir)]
+    command = [
+        sys.executable,
+        "-c",
+        "from server.cli import main; raise SystemExit(main())",
+        "serve",
+        "--port",
+        str(port),
+        "--data-dir",
+        str(data_dir),
+    ]
+    if not viewer:
+        command.append("--no-viewer")
     process = subprocess.Popen(command, cwd=ROOT)
     url = f"http://127.0.0.1:{port}"
     try:
@@ -74,6 +84,13 @@ def server(tmp_path_factory) -> Iterator[str]:
 
 
 @pytest.fixture(scope="module")
+def server(tmp_path_factory) -> Iterator[str]:
+    """The studio in its own process; stopped after the module."""
+    with start_server(tmp_path_factory.mktemp("jaql-data")) as url:
+        yield url
+
+
+@pytest.fixture(scope="module")
 def browser() -> Iterator[object]:
     """Headless Debian Chromium driven by Playwright; never skipped when CI is set."""
     executable = chromium_path()
@@ -84,8 +101,9 @@ def browser() -> Iterator[object]:
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as playwright:
-        chromium = playwright.chromium.launch(executable_path=executable, headless=True,
-                                              args=CHROMIUM_FLAGS)
+        chromium = playwright.chromium.launch(
+            executable_path=executable, headless=True, args=CHROMIUM_FLAGS
+        )
         yield chromium
         chromium.close()
 

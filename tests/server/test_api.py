@@ -332,6 +332,10 @@ def test_training_runs_the_requested_episodes_in_phase_two(client, trained):
     assert session["counters"]["backups"] == session["counters"]["steps"]
     trace = client.get(f"/api/sessions/{trained}/episodes/0").json()
     assert set(trace["actors"]) <= {"learner", "exploration"}
+    listed = client.get(f"/api/sessions/{trained}/episodes").json()
+    assert [e["episode"] for e in listed] == [0, 1] and listed[0]["phase"] == 2
+    assert listed[0]["steps"] == len(trace["places"])
+    assert listed[0]["return"] == pytest.approx(sum(trace["rewards"]))
     assert len(trace["places"]) == len(trace["actions"]) == len(trace["rewards"])
 
 
