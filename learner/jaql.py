@@ -105,6 +105,7 @@ class JaqlAgent:
     cache: list[Experience] = field(default_factory=list)  # the reverse cache's stack
     backlog: deque[Experience] = field(default_factory=deque)  # due for backup, in order
     backups: int = 0  # experiences learned from so far
+    last_greedy: tuple[FloatArray, FloatArray, float] | None = None  # (state, action, value)
 
     def __post_init__(self) -> None:
         self.action_low = np.atleast_1d(np.asarray(self.action_low, dtype=float))
@@ -113,8 +114,10 @@ class JaqlAgent:
     # ---- acting -------------------------------------------------------------------------
     def greedy(self, observation: FloatArray) -> tuple[FloatArray, bool]:
         """The greedy action and whether the learner knows its value (a confident answer)."""
-        found = self.value_function.greedy_many(np.asarray(observation, dtype=float)[None, :])
+        observation = np.asarray(observation, dtype=float)
+        found = self.value_function.greedy_many(observation[None, :])
         action = found.actions[0]
+        self.last_greedy = (observation.copy(), action.copy(), float(found.values[0]))
         prediction = self.value_function.predict(observation[None, :], action[None, :])
         return action, bool(prediction.source[0] == 0)  # Source.LWR: a confident prediction
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import sys
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -24,6 +25,7 @@ from server.store import SessionStore
 
 log = logging.getLogger("jaql.app")
 WEB_DIR = Path(web.__file__).parent
+GIL_SWITCH = 0.001  # [s]
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -32,6 +34,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        # A control step waits for the GIL while a plot or a backup computes in another
+        # thread; a 1 ms switch interval (default 5 ms) keeps that wait short.
+        sys.setswitchinterval(GIL_SWITCH)
         viewer = _start_viewer(settings)
         store = SessionStore(settings.data_dir, settings.save_every)
         for problem in store.load_all():

@@ -19,6 +19,7 @@ DECIDE_SHARE = 0.8  # of a period a decision may take before the safe action rep
 Q_EVERY = 0.1  # [s] the Q curve is computed at most this often (a plot, not the control)
 CATCH_UP_STEPS, CATCH_UP_TIME = 5, 0.25  # behind by more than both: reset the schedule
 LANE_SLICE = 0.008  # [s] backups per turn of the learning lane
+LANE_SHARE = 0.25  # a turn is at most this share of the fastest running period
 LANE_REST = 0.006  # [s] the lane pauses this long between turns: control steps come first
 
 
@@ -110,6 +111,14 @@ class Hub:
         """A deleted session: the lane stops serving it."""
         self.learners.pop(session_id, None)
 
+    def _lane_turn(self) -> float:
+        """[s] one turn of backups: short beside the fastest running control period, since
+        a step waits for the lock while a turn holds it."""
+        periods = [
+            s.spec.info.period / s.parameters.speed for s in self.learners.values() if s.running
+        ]
+        return min([LANE_SLICE, *(LANE_SHARE * p for p in periods)])
+
     async def _learning_lane(self) -> None:
         """One lane does every session's backups, a short slice at a time, so learning
         never delays a control step for long and eight sessions' learning cannot take
@@ -119,9 +128,10 @@ class Hub:
             if not busy:
                 await asyncio.sleep(0.02)
                 continue
+            turn = self._lane_turn()
             for session in busy:
                 try:
-                    events = await asyncio.to_thread(session.learn_slice, LANE_SLICE)
+                    events = await asyncio.to_thread(session.learn_slice, turn)
                 except Exception:  # one session's failure must not stop the others' learning
                     log.exception("learning lane: session %s failed; it is left out", session.id)
                     self.forget(session.id)

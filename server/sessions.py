@@ -49,7 +49,7 @@ LOG_NAME = "log.jsonl"
 STATE_META = "learner.json"  # which saved learner file holds how many log lines
 log = logging.getLogger("jaql.sessions")
 Q_SAMPLES = 31  # actions sampled for the Q-curve plot
-GRID_CHUNK = 64  # value-map states per greedy search under the lock
+GRID_CHUNK = 16  # value-map states per greedy search under the lock (a few ms)
 ACTIONS_PER_MARK = 10  # random actions stored with each show-and-tell mark (5.5.3)
 TAKEOVER_THRESHOLD = 0.05  # |stick| above this in phase two: the person takes over
 LEARNER_SETTINGS = (
@@ -454,7 +454,9 @@ class Session:
         if self.phase == 1 and self.driver == HUMAN:
             if fresh:
                 return stick, HUMAN
-            return (None, IDLE) if self.spec.robot else (np.zeros_like(stick), HUMAN)
+            # Nobody drives: the robot stands still; the car coasts under the zero action,
+            # and (see advance) nothing is learned from the idle time.
+            return (None, IDLE) if self.spec.robot else (np.zeros_like(stick), IDLE)
         if self.phase == 2 and fresh and abs(self.command.x) > TAKEOVER_THRESHOLD:
             return stick, HUMAN  # the person took the stick back (logged as a takeover)
         if self.phase == 1:
@@ -475,6 +477,9 @@ class Session:
         q, confident = self._q_of(self.observation, action)
         next_observation, world_reward, terminated, truncated, info = self.env.step(action)
         reward = self._reward(float(world_reward))
+        # Idle steps (no one at the stick) are not a demonstration: learning from them would
+        # pile up copies of one resting state, teaching little and slowing every search.
+        learned = self.learning and actor != IDLE
         if self.pending_end:
             terminated, self.pending_end = True, False
         experience = Experience(self.observation, action, reward, next_observation, terminated)
@@ -495,10 +500,10 @@ class Session:
                 "truncated": bool(truncated),
                 "q": q,
                 "confident": confident,
-                "learned": self.learning,
+                "learned": learned,
             }
         )
-        if self.learning:
+        if learned:
             (self.agent.observe if synchronous else self.agent.queue)(experience)
             self._note_release()
         self.total_steps += 1
@@ -609,18 +614,32 @@ class Session:
         actions = np.linspace(low, high, Q_SAMPLES)  # (Q_SAMPLES, action dims)
         states = np.repeat(self.observation[None, :], Q_SAMPLES, axis=0)
         found = self.value_function.predict(states, actions)
-        greedy = self.value_function.greedy_many(self.observation[None, :])
+        greedy, value = self._greedy_for_plot(actions[:, 0], found.values)
         return QCurve(
             actions=_floats(actions[:, 0]),
             values=_floats(found.values),
             confident=[bool(s == 0) for s in found.source],
-            greedy=float(greedy.actions[0, 0]),
-            greedy_value=float(greedy.values[0]),
+            greedy=greedy,
+            greedy_value=value,
         )
+
+    def _greedy_for_plot(self, actions: np.ndarray, values: np.ndarray) -> tuple[float, float]:
+        """The greedy action the learner last chose here (phase two decides with it), else
+        the best of the sampled actions: a full greedy search per frame would cost the
+        control loop more than the plot is worth."""
+        last = self.agent.last_greedy
+        if last is not None and np.array_equal(last[0], self.observation):
+            return float(last[1][0]), float(last[2])
+        best = int(np.argmax(values))
+        return float(actions[best]), float(values[best])
 
     def frame(
         self, deadman: bool | None = None, done: bool = False, with_q: bool = True
     ) -> StateFrame:
+        with self.lock:  # the learner and the world are not thread-safe
+            return self._frame(deadman, done, with_q)
+
+    def _frame(self, deadman: bool | None, done: bool, with_q: bool) -> StateFrame:
         period = self.spec.info.period
         return StateFrame(
             type="state",
@@ -650,7 +669,8 @@ class Session:
         )
 
     def scene(self) -> Scene:
-        return scene_of(self.world, self.env)
+        with self.lock:
+            return scene_of(self.world, self.env)
 
     # ---- commands and controls ----------------------------------------------------------
     # The websocket calls these on the event loop: no lock (a tick may hold it for a while);

@@ -161,7 +161,9 @@ def test_a_driven_episode_is_logged_line_by_line(client, new_session):
         if record["episode"] == previous["episode"]:
             assert record["observation"] == previous["next_observation"]
     for record in steps:
-        assert record["actor"] == "human" and record["phase"] == 1
+        assert record["actor"] in ("human", "idle") and record["phase"] == 1
+        # before the first command nobody drives: zero force, and nothing learned
+        assert record["learned"] == (record["actor"] == "human")
         assert record["action"][0] in (*sent, 0.0)  # stick x times the force bound; 0 before
         expected = step_dynamics(params, np.array(record["observation"]), record["action"][0])
         assert record["next_observation"] == pytest.approx(expected.state.tolist())
