@@ -23,7 +23,8 @@ const FIELDS = [
  * @returns {number|null} [ms], null before any command
  */
 export function controlLatency(frame, rttMs = null) {
-  if (frame.command_seq < 0) return null;
+  // With the stick released there is no command in flight: only the step itself counts.
+  if (frame.command_seq < 0 || frame.deadman) return frame.running ? frame.latency : null;
   return (rttMs ?? 0) + (frame.command_age ?? 0) + frame.latency;
 }
 
