@@ -204,14 +204,8 @@ class Viewer:
                 self._server = viser.ViserServer(
                     host=self._host, port=self._requested_port, verbose=False
                 )
-                # the share button would offer a public tunnel: not from a local studio; the
-                # panel collapses so the embedded view shows the world, not viser's controls
-                self._server.gui.configure_theme(
-                    show_share_button=False,
-                    control_layout="collapsible",
-                    control_width="small",
-                    show_logo=False,
-                )
+                # the share button would offer a public tunnel: not from a local studio
+                self._server.gui.configure_theme(show_share_button=False, show_logo=False)
                 # the view is embedded in the studio's page: the 3-D canvas matters, not the panel
                 self._server.gui.main_panel.minimize()
             return self._server.get_port()

@@ -28,8 +28,9 @@ def canvas_image(page, selector: str) -> str:
 
 
 def drive_to_goal_by_keyboard(page, session_id: str, runs: int, limit: float = 90.0) -> None:
-    """Pump energy with the arrow keys: push the way the car moves (what a person does)."""
-    held = None
+    """Pump energy with the arrow keys: push the way the car moves (what a person does).
+    The phase-one screenshot is taken mid-drive, once the first run is learned from."""
+    held, shot = None, False
     deadline = time.monotonic() + limit
     while time.monotonic() < deadline:
         frame = page.evaluate("window.studio.lastFrame")
@@ -41,8 +42,12 @@ def drive_to_goal_by_keyboard(page, session_id: str, runs: int, limit: float = 9
             page.keyboard.down(wanted)
             held = wanted
         episodes = api(page, "GET", f"/api/sessions/{session_id}/episodes")
-        if sum(e["success"] and e["phase"] == 1 for e in episodes) >= runs:
+        done = sum(e["success"] and e["phase"] == 1 for e in episodes)
+        if done >= runs:
             break
+        if done == 1 and not shot and frame and frame["step"] > 40:
+            screenshot(page, "studio-phase-one")
+            shot = True
         time.sleep(0.05)
     if held:
         page.keyboard.up(held)
@@ -80,7 +85,6 @@ def test_a_whole_lesson_in_the_browser(page, server):
     page.wait_for_function("window.studio.lastFrame && window.studio.lastFrame.running")
     first_view = viser_view(page)
     drive_to_goal_by_keyboard(page, session_id, DEMONSTRATIONS)
-    screenshot(page, "studio-phase-one")
     assert viser_view(page) != first_view  # the 3-D view renders and follows the car
     assert page.evaluate("window.studio.commandsSent") > 50
     page.click("#pause")
