@@ -50,6 +50,7 @@ STATE_META = "learner.json"  # which saved learner file holds how many log lines
 log = logging.getLogger("jaql.sessions")
 Q_SAMPLES = 31  # actions sampled for the Q-curve plot
 GRID_CHUNK = 16  # value-map states per greedy search under the lock (a few ms)
+GRID_PAUSE = 0.001  # [s] between chunks: the plot yields to the control loop
 ACTIONS_PER_MARK = 10  # random actions stored with each show-and-tell mark (5.5.3)
 TAKEOVER_THRESHOLD = 0.05  # |stick| above this in phase two: the person takes over
 LEARNER_SETTINGS = (
@@ -185,6 +186,7 @@ class Session:
         self.save_due = False
         self.release_point: int | None = 0  # log lines whose learning is all done
         self.backups_since_event = 0
+        self.grid_cache: tuple[tuple, ValueGrid] | None = None
 
     # ---- construction ------------------------------------------------------------------
     @classmethod
@@ -997,6 +999,17 @@ class Session:
             if dims[0] == dims[1] or not all(0 <= d < n for d in dims):
                 raise SessionError(f"dims must be two different indices in 0..{n - 1}, got {dims}")
             held = self.observation.copy()
+            others = [i for i in range(n) if i not in dims]
+            # the map changes only when the learner does (or a held dimension moves)
+            key = (
+                dims,
+                resolution,
+                self.agent.backups,
+                len(self.value_function),
+                tuple(np.round(held[others], 3)),
+            )
+            if self.grid_cache is not None and self.grid_cache[0] == key:
+                return self.grid_cache[1].model_copy(update={"state": _floats(held)})
         xs = np.linspace(box.low[dims[0]], box.high[dims[0]], resolution)
         ys = np.linspace(box.low[dims[1]], box.high[dims[1]], resolution)
         gx, gy = np.meshgrid(xs, ys)  # (resolution, resolution): rows follow y
@@ -1005,7 +1018,7 @@ class Session:
         values, actions, known = self._greedy_in_chunks(states)
         shape = (resolution, resolution)
         names = self.spec.info.observation
-        return ValueGrid(
+        grid = ValueGrid(
             dims=list(dims),
             names=[names[dims[0]], names[dims[1]]],
             x=_floats(xs),
@@ -1015,6 +1028,8 @@ class Session:
             known=known.reshape(shape).tolist(),
             state=_floats(held),
         )
+        self.grid_cache = (key, grid)
+        return grid
 
     def _greedy_in_chunks(self, states: np.ndarray) -> tuple[np.ndarray, ...]:
         values, actions, known = [], [], []
@@ -1026,7 +1041,7 @@ class Session:
             values.append(found.values)
             actions.append(found.actions[:, 0])
             known.append(sources == 0)
-            time.sleep(0)  # let a waiting control step take the lock
+            time.sleep(GRID_PAUSE)  # a waiting control step takes the lock and the GIL
         return np.concatenate(values), np.concatenate(actions), np.concatenate(known)
 
     # ---- views -------------------------------------------------------------------------
