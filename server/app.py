@@ -16,6 +16,7 @@ from fastapi.staticfiles import StaticFiles
 import web
 from server import ws
 from server.logs import BundleError
+from server.plots import PlotWorker
 from server.realtime import Hub
 from server.routes import catalog, sessions
 from server.security import AccessMiddleware, BodyLimitMiddleware, BodyTooLarge
@@ -43,7 +44,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             log.warning("not restored: %s", problem)
         hub = Hub(viewer)
         hub.bind(asyncio.get_running_loop())
+        plot_worker = _start_plot_worker(settings)
         app.state.store, app.state.hub, app.state.viewer = store, hub, viewer
+        app.state.plot_worker = plot_worker
         try:
             yield
         finally:
@@ -53,6 +56,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             store.close()
             if viewer is not None:
                 viewer.stop()
+            if plot_worker is not None:
+                plot_worker.stop()
 
     app = FastAPI(
         title="JAQL Studio",
@@ -75,6 +80,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     _add_error_handlers(app)
     _add_page(app)
     return app
+
+
+def _start_plot_worker(settings: Settings) -> PlotWorker | None:
+    if not settings.plot_worker:
+        return None
+    worker = PlotWorker()
+    worker.start()
+    return worker
 
 
 def _start_viewer(settings: Settings):

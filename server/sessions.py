@@ -132,6 +132,7 @@ class MarkRecord:
 
 
 Listener = Callable[[str], None]  # receives each server message as JSON text
+GridCompute = Callable[[str, bytes, np.ndarray], tuple[np.ndarray, ...]]  # learner, .npz, states
 
 
 class Session:
@@ -989,10 +990,12 @@ class Session:
             self._record({"kind": "evaluation", **evaluation.model_dump()})
             return evaluation
 
-    def value_grid(self, dims: tuple[int, int], resolution: int) -> ValueGrid:
+    def value_grid(
+        self, dims: tuple[int, int], resolution: int, compute: GridCompute | None = None
+    ) -> ValueGrid:
         """max_a Q over two observation dimensions, the others held at the current state.
-        Computed in chunks, the lock taken per chunk, so the control loop steps between
-        them (a plot may mix values from a few steps apart; the control never waits long)."""
+        With `compute` (the server's plot worker) the learner is copied out under the lock
+        and searched in another process; without, here, in chunks under the lock."""
         with self.lock:
             box = self.env.observation_space
             n = box.shape[0]
@@ -1010,12 +1013,16 @@ class Session:
             )
             if self.grid_cache is not None and self.grid_cache[0] == key:
                 return self.grid_cache[1].model_copy(update={"state": _floats(held)})
+            saved = _saved_bytes(self.value_function) if compute is not None else b""
         xs = np.linspace(box.low[dims[0]], box.high[dims[0]], resolution)
         ys = np.linspace(box.low[dims[1]], box.high[dims[1]], resolution)
         gx, gy = np.meshgrid(xs, ys)  # (resolution, resolution): rows follow y
         states = np.repeat(held[None, :], gx.size, axis=0)
         states[:, dims[0]], states[:, dims[1]] = gx.ravel(), gy.ravel()
-        values, actions, known = self._greedy_in_chunks(states)
+        if compute is not None:
+            values, actions, known = compute(self.learner, saved, states)
+        else:
+            values, actions, known = self._greedy_in_chunks(states)
         shape = (resolution, resolution)
         names = self.spec.info.observation
         grid = ValueGrid(

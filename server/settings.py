@@ -20,6 +20,7 @@ class Settings:
     max_upload_bytes: int = 200_000_000  # imported session zips
     save_every: float = 60.0  # [s] learner state saved this often while a session runs
     viewer: bool = True  # start the viser 3-D view
+    plot_worker: bool = True  # value maps in a worker process (off: in the server, slower)
 
     def __post_init__(self) -> None:
         if not 0 <= self.port <= 65535:

@@ -211,12 +211,15 @@ def reward(body: RewardRequest, session: SessionDep) -> Session:
 @router.get("/{session_id}/value", responses=ERRORS)
 def value(
     session: SessionDep,
+    request: Request,
     dims: Annotated[str, Query(pattern=r"^\d{1,2},\d{1,2}$", description="two indices")] = "0,1",
     resolution: Annotated[int, Query(ge=4, le=96)] = 32,
 ) -> ValueGrid:
     """max_a Q over two observation dimensions (the others at the current state)."""
     first, second = (int(d) for d in dims.split(","))
-    return session.value_grid((first, second), resolution)
+    worker = request.app.state.plot_worker
+    compute = worker.grid if worker is not None else None
+    return session.value_grid((first, second), resolution, compute)
 
 
 @router.get("/{session_id}/episodes", responses=ERRORS)

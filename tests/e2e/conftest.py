@@ -54,9 +54,8 @@ def wait_until_up(url: str, process: subprocess.Popen, limit: float = 30.0) -> N
     raise RuntimeError(f"jaql serve did not answer at {url} within {limit} s")
 
 
-@contextmanager
-def start_server(data_dir: Path, viewer: bool = True) -> Iterator[str]:
-    """`jaql serve` in its own process on a free loopback port; its URL. Stopped on exit."""
+def spawn_server(data_dir: Path, viewer: bool = True) -> tuple[subprocess.Popen, str]:
+    """`jaql serve` in its own process on a free loopback port, answering; (process, URL)."""
     port = free_port()
     command = [
         sys.executable,
@@ -74,6 +73,17 @@ def start_server(data_dir: Path, viewer: bool = True) -> Iterator[str]:
     url = f"http://127.0.0.1:{port}"
     try:
         wait_until_up(f"{url}/api/worlds", process)
+    except RuntimeError:
+        process.kill()
+        raise
+    return process, url
+
+
+@contextmanager
+def start_server(data_dir: Path, viewer: bool = True) -> Iterator[str]:
+    """A spawned server's URL; the server is stopped on exit."""
+    process, url = spawn_server(data_dir, viewer)
+    try:
         yield url
     finally:
         process.terminate()

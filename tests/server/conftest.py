@@ -15,7 +15,9 @@ from server.settings import Settings
 
 
 def make_client(data_dir: Path, **settings) -> TestClient:
-    return TestClient(create_app(Settings(data_dir=data_dir, viewer=False, **settings)))
+    """The app without the 3-D view and the plot worker unless asked (they take seconds)."""
+    options = {"viewer": False, "plot_worker": False, **settings}
+    return TestClient(create_app(Settings(data_dir=data_dir, **options)))
 
 
 @pytest.fixture

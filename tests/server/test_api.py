@@ -386,6 +386,19 @@ def test_value_grid_is_the_learners_greedy_value(client, trained):
         assert client.get(f"/api/sessions/{trained}/value?{query}").status_code == 422
 
 
+def test_the_plot_worker_process_draws_the_same_map(tmp_path):
+    with make_client(tmp_path, plot_worker=True) as client:
+        sid = client.post("/api/sessions", json={"world": "mountain-car"}).json()["id"]
+        client.post(f"/api/sessions/{sid}/marks", json={"reward": 1.0, "place": [0.3, 0.02]})
+        client.post(f"/api/sessions/{sid}/marks", json={"reward": -1.0, "place": [-0.9, 0.0]})
+        remote = client.get(f"/api/sessions/{sid}/value?dims=0,1&resolution=6").json()
+        session = store_of(client).get(sid)
+        session.grid_cache = None
+        local = session.value_grid((0, 1), 6).model_dump()
+    assert remote["value"] == local["value"] and remote["known"] == local["known"]
+    assert remote["greedy"] == local["greedy"]
+
+
 def test_discarding_an_episode_equals_never_having_learned_it(client, trained):
     client.post(f"/api/sessions/{trained}/episodes/0/discard")
     session = store_of(client).get(trained)

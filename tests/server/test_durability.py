@@ -6,8 +6,6 @@ import json
 import os
 import shutil
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -17,7 +15,7 @@ from websockets.sync.client import connect
 
 from server.logs import read_log
 from server.sessions import LOG_NAME, STATE_META, Session
-from tests.e2e.conftest import ROOT, free_port, wait_until_up
+from tests.e2e.conftest import spawn_server
 from tests.server.conftest import make_client, wait_job
 
 
@@ -86,29 +84,16 @@ def test_a_broken_saved_learner_falls_back_to_the_log(tmp_path):
 def test_sigkill_while_driving_loses_at_most_the_last_second(tmp_path):
     """Kill the real server mid-lesson; the log reads back, the session is listed again
     and its restored learner predicts what a learner replayed from the log predicts."""
-    port, data = free_port(), tmp_path / "data"
-    command = [
-        sys.executable,
-        "-c",
-        "from server.cli import main; raise SystemExit(main())",
-        "serve",
-        "--port",
-        str(port),
-        "--data-dir",
-        str(data),
-        "--no-viewer",
-    ]
-    process = subprocess.Popen(command, cwd=ROOT, start_new_session=True)
-    url = f"http://127.0.0.1:{port}"
+    data = tmp_path / "data"
+    process, url = spawn_server(data, viewer=False)
     try:
-        wait_until_up(f"{url}/api/worlds", process)
         sid = _post(
             url,
             "/api/sessions",
             {"world": "mountain-car", "parameters": {"speed": 4.0, "deadman": 5.0}},
         )["id"]
         _post(url, f"/api/sessions/{sid}/start", {})
-        seen = _drive(f"ws://127.0.0.1:{port}/api/sessions/{sid}/ws", seconds=2.5)
+        seen = _drive(f"{url.replace('http', 'ws')}/api/sessions/{sid}/ws", seconds=2.5)
         os.kill(process.pid, signal.SIGKILL)
         process.wait(timeout=10)
     finally:

@@ -1,0 +1,46 @@
+"""Value maps in a worker process, so a plot never takes the control loop's GIL (WEB-NOTES)."""
+
+from __future__ import annotations
+
+import multiprocessing
+import tempfile
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from server.catalog import learner_class
+
+
+def greedy_grid(learner: str, saved: bytes, states: np.ndarray) -> tuple[np.ndarray, ...]:
+    """In the worker: the saved learner's greedy value, action and confidence at states."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "learner.npz"
+        path.write_bytes(saved)
+        value_function = learner_class(learner).load(path)
+    found = value_function.greedy_many(states)
+    sources = value_function.predict(states, found.actions).source
+    return found.values, found.actions[:, 0], sources == 0
+
+
+class PlotWorker:
+    """One worker process (spawned: the server has threads, so no fork) for value maps. The
+    learner goes over as its .npz bytes, the answer comes back as arrays."""
+
+    def __init__(self) -> None:
+        self.pool: ProcessPoolExecutor | None = None
+
+    def start(self) -> None:
+        context = multiprocessing.get_context("spawn")
+        self.pool = ProcessPoolExecutor(max_workers=1, mp_context=context)
+        self.pool.submit(int, 0).result()  # pay the start-up (imports) now, not on a request
+
+    def grid(self, learner: str, saved: bytes, states: np.ndarray) -> tuple[np.ndarray, ...]:
+        if self.pool is None:
+            raise RuntimeError("the plot worker is not running")
+        return self.pool.submit(greedy_grid, learner, saved, states).result()
+
+    def stop(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(cancel_futures=True)
+            self.pool = None
