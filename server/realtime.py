@@ -6,6 +6,7 @@ import asyncio
 import logging
 import time
 from collections import defaultdict
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 from pydantic import BaseModel
@@ -35,6 +36,10 @@ class Hub:
         self.dropped = 0  # frames dropped for slow clients
         self.learners: dict[str, Session] = {}  # sessions the learning lane serves
         self.lane: asyncio.Task | None = None
+        # Every session's control steps run on this one thread, one after another: steps
+        # that coincide (sessions started together share a phase) would otherwise fight
+        # over the GIL and each take several times as long.
+        self.control = ThreadPoolExecutor(max_workers=1, thread_name_prefix="control")
 
     def bind(self, loop: asyncio.AbstractEventLoop) -> None:
         self.loop = loop
@@ -149,7 +154,9 @@ class Hub:
             with_q = started - last_q >= Q_EVERY
             deadline = started + DECIDE_SHARE * period
             overruns = session.overruns
-            messages = await asyncio.to_thread(session.tick, started, deadline, with_q)
+            messages = await self.loop.run_in_executor(
+                self.control, session.tick, started, deadline, with_q
+            )
             if with_q:
                 last_q = started
             if time.monotonic() - started > period and session.overruns == overruns:
@@ -168,4 +175,5 @@ class Hub:
         tasks = [t for t in [*self.tasks.values(), self.lane] if t is not None and not t.done()]
         for task in tasks:
             task.cancel()
+        self.control.shutdown(wait=False, cancel_futures=True)
         await asyncio.gather(*tasks, return_exceptions=True)
