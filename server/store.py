@@ -41,7 +41,7 @@ class SessionStore:
     ever built from what a client sent."""
 
     def __init__(self, data_dir: Path, save_every: float = 60.0) -> None:
-        Session.save_every = save_every
+        self.save_every = save_every
         self.root = Path(data_dir) / "sessions"
         self.root.mkdir(parents=True, exist_ok=True)
         self.sessions: dict[str, Session] = {}
@@ -57,16 +57,19 @@ class SessionStore:
                 problems.append(f"{directory.name}: {error}")
                 log.warning("session %s not restored: %s", directory.name, error)
                 continue
-            self.sessions[session.id] = session
+            self._keep(session)
         return problems
+
+    def _keep(self, session: Session) -> Session:
+        session.save_every = self.save_every
+        self.sessions[session.id] = session
+        return session
 
     def create(
         self, world: str, learner: str, given: Parameters | None, name: str | None
     ) -> Session:
         parameters = catalog.resolve_parameters(world, learner, given)
-        session = Session.create(self.root, world, learner, parameters, name)
-        self.sessions[session.id] = session
-        return session
+        return self._keep(Session.create(self.root, world, learner, parameters, name))
 
     def get(self, session_id: str) -> Session:
         try:
@@ -138,8 +141,7 @@ class SessionStore:
         except (ValueError, KeyError, TypeError) as error:
             shutil.rmtree(directory, ignore_errors=True)
             raise BundleError(f"the archive's log cannot be replayed: {error}") from error
-        self.sessions[session.id] = session
-        return session
+        return self._keep(session)
 
 
 def _saved_learner(session: Session) -> bytes:
