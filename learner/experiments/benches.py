@@ -25,6 +25,7 @@ def all_benches() -> list[Bench]:
     """Every bench, in the order ``jaql bench --help`` lists them."""
     from learner.experiments import (
         fixed_policies,
+        homing_random,
         line_car,
         mountain_car,
         robot_tasks,
@@ -39,4 +40,5 @@ def all_benches() -> list[Bench]:
         *mountain_car.BENCHES,
         *line_car.BENCHES,
         *robot_tasks.BENCHES,
+        *homing_random.BENCHES,
     ]
