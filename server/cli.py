@@ -30,6 +30,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--token",
         help="access token; needed, and generated if not given, when --host is not loopback",
     )
+    serve.add_argument(
+        "--save-every",
+        type=float,
+        default=60.0,
+        metavar="SECONDS",
+        help="save each running session's learner this often (default 60)",
+    )
     serve.add_argument("--no-viewer", action="store_true", help="do not start the 3-D view")
     serve.set_defaults(run=run_serve, json=None)
     bench = commands.add_parser("bench", help="reproduce a figure or table of the dissertation")
@@ -62,6 +69,7 @@ def run_serve(args: argparse.Namespace) -> dict:
         data_dir=args.data_dir,
         token=token,
         viewer=not args.no_viewer,
+        save_every=args.save_every,
     )
     address = f"http://{args.host}:{args.port}/"
     print(f"JAQL Studio at {address}" + (f"?token={token}" if token else ""), flush=True)

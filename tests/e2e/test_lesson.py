@@ -116,6 +116,7 @@ def test_a_whole_lesson_in_the_browser(page, server):
     assert evaluation["starts"] == 100 and 0 <= evaluation["success"] <= 100
     page.wait_for_timeout(2500)  # the value map refreshes at most once a second
     assert canvas_image(page, "#value-plot") != value_before
+    page.locator("#value-plot").scroll_into_view_if_needed()  # the plots, for the picture
     screenshot(page, "studio-phase-two")
 
     # the download holds every step that was driven and learned
