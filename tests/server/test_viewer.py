@@ -453,9 +453,11 @@ def test_websocket_relays_both_ways_with_viser_subprotocol(app, viewer):
         viewer.show_frame(frame([5.0, 1.5, 0.0], done=True))
         np.testing.assert_allclose(camera.look_at, (5.5, 1.5, 0.0), atol=1e-6)
         np.testing.assert_allclose(camera.position, (5.5, -2.5, 3.0), atol=1e-6)
-    deadline = time.monotonic() + 5
+    # viser drops the client when its own socket handler ends; under load that took over
+    # 5 s once in CI, so allow more (the assertion is that it happens, not how fast)
+    deadline = time.monotonic() + 20
     while viewer.server.get_clients() and time.monotonic() < deadline:
-        time.sleep(0.02)
+        time.sleep(0.05)
     assert not viewer.server.get_clients()  # closing the browser side closed viser's
 
 
