@@ -47,9 +47,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         plot_worker = _start_plot_worker(settings)
         app.state.store, app.state.hub, app.state.viewer = store, hub, viewer
         app.state.plot_worker = plot_worker
+        syncing = asyncio.create_task(_sync_logs(store))
         try:
             yield
         finally:
+            syncing.cancel()
             for session in store.sessions.values():
                 session.running = False
             await hub.stop_all()
@@ -80,6 +82,18 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     _add_error_handlers(app)
     _add_page(app)
     return app
+
+
+async def _sync_logs(store: SessionStore) -> None:
+    """Every second, fsync each log with lines not yet on disk (issue 6: at most the last
+    second of steps is lost, even when writing pauses)."""
+    while True:
+        await asyncio.sleep(1.0)
+        for session in list(store.sessions.values()):
+            try:
+                await asyncio.to_thread(session.log.sync_if_due)
+            except (OSError, ValueError) as error:  # a closed or vanished log: say so, go on
+                log.warning("session %s: log not synced: %s", session.id, error)
 
 
 def _start_plot_worker(settings: Settings) -> PlotWorker | None:

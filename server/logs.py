@@ -223,6 +223,7 @@ class SessionLog:
         if not existed:
             _fsync_directory(self.path.parent)
         self._last_sync = time.monotonic()
+        self._synced_lines = 0
 
     def _open_file(self) -> io.FileIO:
         if self._file is None:
@@ -244,6 +245,18 @@ class SessionLog:
     def _sync_locked(self, file: io.FileIO) -> None:
         os.fsync(file.fileno())
         self._last_sync = time.monotonic()
+        self._synced_lines = self.lines_written
+
+    def sync_if_due(self) -> bool:
+        """fsync when lines wait unsynced and sync_every has passed (the server calls this
+        every second, so a pause in writing does not leave the last lines unsynced)."""
+        with self._lock:
+            if self._file is None or self._synced_lines == self.lines_written:
+                return False
+            if time.monotonic() - self._last_sync < self.sync_every:
+                return False
+            self._sync_locked(self._file)
+            return True
 
     def sync(self) -> None:
         """Flush and fsync now (at every episode end)."""

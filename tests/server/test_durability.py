@@ -142,3 +142,19 @@ def _drive(ws_url: str, seconds: float) -> int:
                 if message["type"] == "state":
                     steps = max(steps, message["counters"]["steps"])
     return steps
+
+
+def test_lines_left_unsynced_by_a_pause_are_synced_when_due(tmp_path, monkeypatch):
+    from server import logs
+
+    synced = []
+    real_fsync = logs.os.fsync
+    monkeypatch.setattr(logs.os, "fsync", lambda fd: synced.append(fd) or real_fsync(fd))
+    session_log = logs.SessionLog(tmp_path / "log.jsonl", sync_every=3600.0)
+    session_log.append({"kind": "step", "t": 0})
+    before = len(synced)
+    assert not session_log.sync_if_due()  # not due yet
+    session_log._last_sync -= 3600.0  # an hour of silence later
+    assert session_log.sync_if_due() and len(synced) == before + 1
+    assert not session_log.sync_if_due()  # nothing new since
+    session_log.close()
