@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import math
+import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -278,6 +280,22 @@ def learner_class(learner: str) -> type:
     return {"hedger": Hedger, "lwa": LocallyWeightedAverage, "cmac": Cmac, "tabular": TabularQ}[
         learner
     ]
+
+
+def learner_bytes(value_function: ValueFunction) -> bytes:
+    """A learner's saved .npz as bytes (the approximators save to a path)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "learner.npz"
+        value_function.save(path)
+        return path.read_bytes()
+
+
+def learner_from_bytes(learner: str, data: bytes) -> ValueFunction:
+    """The learner a .npz of learner_bytes holds (np.load with allow_pickle=False)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "learner.npz"
+        path.write_bytes(data)
+        return learner_class(learner).load(path)
 
 
 def hill_profile(samples: int = 60) -> list[list[float]]:

@@ -481,6 +481,8 @@ def _read_member(archive: zipfile.ZipFile, info: zipfile.ZipInfo, budget: int) -
                         f"{info.file_size} bytes or the size limits allow"
                     )
                 chunks.append(chunk)
+    # zipfile signals an unsupported compression method with NotImplementedError and an
+    # encrypted member with RuntimeError: both are archives we refuse, not missing code
     except (zipfile.BadZipFile, OSError, EOFError, NotImplementedError, RuntimeError) as error:
         raise BundleError(f"bundle member {info.filename!r} is corrupt: {error}") from error
     return b"".join(chunks)

@@ -3,21 +3,16 @@
 from __future__ import annotations
 
 import multiprocessing
-import tempfile
 from concurrent.futures import ProcessPoolExecutor
-from pathlib import Path
 
 import numpy as np
 
-from server.catalog import learner_class
+from server.catalog import learner_from_bytes
 
 
 def greedy_grid(learner: str, saved: bytes, states: np.ndarray) -> tuple[np.ndarray, ...]:
     """In the worker: the saved learner's greedy value, action and confidence at states."""
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "learner.npz"
-        path.write_bytes(saved)
-        value_function = learner_class(learner).load(path)
+    value_function = learner_from_bytes(learner, saved)
     found = value_function.greedy_many(states)
     sources = value_function.predict(states, found.actions).source
     return found.values, found.actions[:, 0], sources == 0

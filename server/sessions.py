@@ -12,7 +12,6 @@ import json
 import logging
 import math
 import secrets
-import tempfile
 import threading
 import time
 from collections import deque
@@ -25,7 +24,14 @@ import numpy as np
 
 from learner.experiments.runner import evaluate_greedy
 from learner.jaql import Actor, Experience, JaqlAgent, JaqlParams, ValueFunction
-from server.catalog import WORLDS, WorldSpec, build_value_function, learner_class, stick_action
+from server.catalog import (
+    WORLDS,
+    WorldSpec,
+    build_value_function,
+    learner_bytes,
+    learner_from_bytes,
+    stick_action,
+)
 from server.drawing import place_of, scene_of, sight_of
 from server.logs import SessionLog, atomic_write_bytes, read_log
 from server.schemas import (
@@ -131,7 +137,6 @@ class MarkRecord:
         return Mark(id=self.id, reward=self.reward, observation=self.observation, place=self.place)
 
 
-Listener = Callable[[str], None]  # receives each server message as JSON text
 GridCompute = Callable[[str, bytes, np.ndarray], tuple[np.ndarray, ...]]  # learner, .npz, states
 
 
@@ -150,7 +155,6 @@ class Session:
         self.spec: WorldSpec = WORLDS[self.world]
         self.parameters = Parameters(**header["parameters"])
         self.lock = threading.RLock()
-        self.listeners: set[Listener] = set()
         self.rng = np.random.default_rng(self.parameters.seed)
         self.command = Command()
         self.phase, self.driver = 1, HUMAN
@@ -335,7 +339,7 @@ class Session:
             self.log.sync()
             self.save_due = False
             name = f"learner-{count}.npz"
-            atomic_write_bytes(self.directory / name, _saved_bytes(self.value_function))
+            atomic_write_bytes(self.directory / name, learner_bytes(self.value_function))
             meta = {
                 "file": name,
                 "records": count,
@@ -361,7 +365,8 @@ class Session:
             count = int(meta["records"])
             if not self._state_fits(saved, count, records):
                 return 0
-            loaded = learner_class(self.learner).load(self.directory / Path(meta["file"]).name)
+            saved_file = self.directory / Path(meta["file"]).name
+            loaded = learner_from_bytes(self.learner, saved_file.read_bytes())
         except (OSError, ValueError, KeyError, TypeError) as error:
             log.warning(
                 "session %s: saved learner not used (%s); replaying the log", self.id, error
@@ -556,7 +561,8 @@ class Session:
                 self.last_actor, self.last_action = IDLE, [0.0]
             self.step_times.append(now)
             deadman = action is None or not self._fresh(now)
-            frame = self.frame(deadman=deadman, with_q=with_q)
+            ended = any(isinstance(m, Event) and m.kind == "episode" for m in messages)
+            frame = self.frame(deadman=deadman, done=ended, with_q=with_q)
             # latency: from reading the command at the step's start to the frame being ready
             frame.latency = round(1000 * (time.monotonic() - started), 3)
             age = started - self.command.received if self.command.seq >= 0 else 0.0
@@ -1013,7 +1019,7 @@ class Session:
             )
             if self.grid_cache is not None and self.grid_cache[0] == key:
                 return self.grid_cache[1].model_copy(update={"state": _floats(held)})
-            saved = _saved_bytes(self.value_function) if compute is not None else b""
+            saved = learner_bytes(self.value_function) if compute is not None else b""
         xs = np.linspace(box.low[dims[0]], box.high[dims[0]], resolution)
         ys = np.linspace(box.low[dims[1]], box.high[dims[1]], resolution)
         gx, gy = np.meshgrid(xs, ys)  # (resolution, resolution): rows follow y
@@ -1096,14 +1102,6 @@ class Session:
                 self.save_state()
             self.closed = True
             self.log.close()
-
-
-def _saved_bytes(value_function: ValueFunction) -> bytes:
-    """The learner's .npz as bytes (the approximators save to a path)."""
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "learner.npz"
-        value_function.save(path)
-        return path.read_bytes()
 
 
 def _summary(record: dict) -> dict[str, Any]:

@@ -5,7 +5,6 @@ from __future__ import annotations
 import logging
 import platform
 import shutil
-import tempfile
 from importlib.metadata import version
 from pathlib import Path
 from typing import Any, Literal
@@ -113,7 +112,7 @@ class SessionStore:
                     "points": len(session.value_function),
                 },
             }
-            learner_npz = _saved_learner(session)
+            learner_npz = catalog.learner_bytes(session.value_function)
             return write_bundle(
                 session.directory / LOG_NAME, manifest, session.evaluations, learner_npz
             )
@@ -142,13 +141,6 @@ class SessionStore:
             shutil.rmtree(directory, ignore_errors=True)
             raise BundleError(f"the archive's log cannot be replayed: {error}") from error
         return self._keep(session)
-
-
-def _saved_learner(session: Session) -> bytes:
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "learner.npz"
-        session.value_function.save(path)
-        return path.read_bytes()
 
 
 def _checked_header(bundle: Bundle) -> dict[str, Any]:
@@ -186,14 +178,10 @@ def _check_learner(bundle: Bundle, session: Session) -> None:
     archive is refused)."""
     if bundle.learner_npz is None:
         return
-    cls = catalog.learner_class(session.learner)
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "learner.npz"
-        path.write_bytes(bundle.learner_npz)
-        try:
-            saved = cls.load(path)
-        except (ValueError, KeyError, OSError) as error:
-            raise BundleError(f"learner.npz cannot be read: {error}") from error
+    try:
+        saved = catalog.learner_from_bytes(session.learner, bundle.learner_npz)
+    except (ValueError, KeyError, OSError) as error:
+        raise BundleError(f"learner.npz cannot be read: {error}") from error
     if len(saved) != len(session.value_function):
         raise BundleError(
             f"learner.npz holds {len(saved)} points but the log replays to "

@@ -305,7 +305,9 @@ def test_human_reward_goes_to_the_next_step_and_can_end_the_episode(client, new_
         receive_until(ws, lambda m: m["type"] == "state" and m["step"] >= 2)
         client.post(f"/api/sessions/{sid}/reward", json={"reward": 5.0, "end_episode": True})
         end = receive_until(ws, lambda m: m["type"] == "event" and m["kind"] == "episode")
+        ending = receive_until(ws, lambda m: m["type"] == "state")  # sent with the event
         client.post(f"/api/sessions/{sid}/stop")
+    assert ending["done"]  # the frame of the step that ended the episode says so
     assert end["data"]["return"] == pytest.approx(5.0)  # world rewards are off
     steps = [
         r
