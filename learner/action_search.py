@@ -7,12 +7,12 @@ their values shaped (n,), so the sampling stages cost one call each.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 from learner.types import FloatArray, IntArray
 
@@ -88,11 +88,21 @@ def pairwise_bisection_bracket(
 
 
 def greedy_action_1d(
-    value_of: ValueFunction, low: float, high: float, params: SearchParams = SearchParams()
+    value_of: ValueFunction,
+    low: float,
+    high: float,
+    params: SearchParams = SearchParams(),
+    value_one: Callable[[float], float] | None = None,
 ) -> GreedyAction:
     """Algorithm 9 on [low, high]: samples, one pass of pairwise bisection, Brent in the
     bracket. The best point seen anywhere wins, so maxima at the bounds (bang-bang) and
-    flat plateaus are handled: Brent only ever improves on the samples."""
+    flat plateaus are handled: Brent only ever improves on the samples. ``value_one``, if
+    given, is value_of for one action as a float (Brent asks one at a time)."""
+    if value_one is None:
+
+        def value_one(a: float) -> float:
+            return float(value_of(np.array([[a]]))[0])
+
     actions = np.linspace(low, high, params.initial_samples)
     values = value_of(actions[:, None])
     bracket_low, bracket_high, seen_a, seen_v = pairwise_bisection_bracket(
@@ -100,17 +110,41 @@ def greedy_action_1d(
     )
     evaluations = len(seen_a)
     best_action, best_value = float(seen_a[np.argmax(seen_v)]), float(np.max(seen_v))
+    probe = bound_probe(best_action, low, high, params)
+    if probe is not None:
+        evaluations += 1
+        probe_value = value_one(probe)
+        if not probe_value > best_value:
+            return GreedyAction(np.array([best_action]), best_value, evaluations)
+        best_action, best_value = probe, probe_value
     if bracket_high > bracket_low:
-        result = minimize_scalar(
-            lambda a: -float(value_of(np.array([[a]]))[0]),
-            bounds=(bracket_low, bracket_high),
-            method="bounded",
-            options={"xatol": params.tolerance * (high - low), "maxiter": params.brent_evaluations},
+        x, fx, used = brent_bounded(
+            lambda a: -value_one(a),
+            bracket_low,
+            bracket_high,
+            params.tolerance * (high - low),
+            params.brent_evaluations,
         )
-        evaluations += int(result.nfev)
-        if -result.fun > best_value:
-            best_action, best_value = float(result.x), float(-result.fun)
+        evaluations += used
+        if -fx > best_value:
+            best_action, best_value = x, -fx
     return GreedyAction(np.array([best_action]), best_value, evaluations)
+
+
+def bound_probe(best: float, low: float, high: float, params: SearchParams) -> float | None:
+    """Where to test a best point that lies on a bound, or None if it lies inside.
+
+    Beyond algorithm 9: Brent's method assumes one maximum in its bracket and only moves
+    inside it, so at a maximum on the bound (mountain-car's bang-bang actions) it spends its
+    whole budget creeping towards the bound. One probe a tolerance inside settles it: if the
+    value falls away from the bound, the bound is the bracket's maximum; if not, Brent runs.
+    """
+    step = params.tolerance * (high - low)
+    if best >= high:
+        return high - step
+    if best <= low:
+        return low + step
+    return None
 
 
 def coordinate_brent(
@@ -135,18 +169,16 @@ def coordinate_brent(
                 trial[axis] = a
                 return -float(value_of(trial[None, :])[0])
 
-            result = minimize_scalar(
+            x, fx, used = brent_bounded(
                 along,
-                bounds=(lo, hi),
-                method="bounded",
-                options={
-                    "xatol": params.tolerance * (high[axis] - low[axis]),
-                    "maxiter": params.brent_evaluations,
-                },
+                lo,
+                hi,
+                params.tolerance * (high[axis] - low[axis]),
+                params.brent_evaluations,
             )
-            evaluations += int(result.nfev)
-            if -result.fun > best:
-                point[axis], best = float(result.x), float(-result.fun)
+            evaluations += used
+            if -fx > best:
+                point[axis], best = x, -fx
     return point, best, evaluations + 1
 
 
@@ -176,6 +208,7 @@ def greedy_action(
     low: FloatArray,
     high: FloatArray,
     params: SearchParams = SearchParams(),
+    value_one: Callable[[float], float] | None = None,
 ) -> GreedyAction:
     """The greedy action in the Box [low, high]: algorithm 9 in one dimension, else the box
     search. A degenerate box (low == high) has one action."""
@@ -188,8 +221,75 @@ def greedy_action(
     if np.all(high == low):
         return GreedyAction(low.copy(), float(value_of(low[None, :])[0]), 1)
     if len(low) == 1:
-        return greedy_action_1d(value_of, float(low[0]), float(high[0]), params)
+        return greedy_action_1d(value_of, float(low[0]), float(high[0]), params, value_one)
     return greedy_action_box(value_of, low, high, params)
+
+
+def brent_bounded(
+    f: Callable[[float], float], a: float, b: float, xatol: float, maxfun: int
+) -> tuple[float, float, int]:
+    """Brent's bounded minimisation of f on [a, b]: scipy's fminbound
+    (``minimize_scalar(method="bounded")``) step for step, in Python floats, without its
+    per-call cost of option checks and result objects (a greedy search runs it once per
+    decision). Returns (x, f(x), evaluations)."""
+    sqrt_eps = math.sqrt(2.2e-16)  # as scipy
+    golden_mean = 0.5 * (3.0 - math.sqrt(5.0))
+    fulc = a + golden_mean * (b - a)
+    nfc = xf = fulc
+    rat = e = 0.0
+    fx = f(xf)
+    num = 1
+    ffulc = fnfc = fx
+    xm = 0.5 * (a + b)
+    tol1 = sqrt_eps * abs(xf) + xatol / 3.0
+    tol2 = 2.0 * tol1
+    while abs(xf - xm) > (tol2 - 0.5 * (b - a)) and num < maxfun:
+        golden = True
+        if abs(e) > tol1:  # try a parabola through the last three points
+            golden = False
+            r = (xf - nfc) * (fx - ffulc)
+            q = (xf - fulc) * (fx - fnfc)
+            p = (xf - fulc) * q - (xf - nfc) * r
+            q = 2.0 * (q - r)
+            if q > 0.0:
+                p = -p
+            q = abs(q)
+            r, e = e, rat
+            if abs(p) < abs(0.5 * q * r) and p > q * (a - xf) and p < q * (b - xf):
+                rat = (p + 0.0) / q
+                x = xf + rat
+                if (x - a) < tol2 or (b - x) < tol2:
+                    rat = tol1 if xm - xf >= 0 else -tol1
+            else:
+                golden = True
+        if golden:
+            e = (a - xf) if xf >= xm else (b - xf)
+            rat = golden_mean * e
+        x = xf + (1.0 if rat >= 0 else -1.0) * max(abs(rat), tol1)
+        fu = f(x)
+        num += 1
+        if fu <= fx:
+            if x >= xf:
+                a = xf
+            else:
+                b = xf
+            fulc, ffulc = nfc, fnfc
+            nfc, fnfc = xf, fx
+            xf, fx = x, fu
+        else:
+            if x < xf:
+                a = x
+            else:
+                b = x
+            if fu <= fnfc or nfc == xf:
+                fulc, ffulc = nfc, fnfc
+                nfc, fnfc = x, fu
+            elif fu <= ffulc or fulc == xf or fulc == nfc:
+                fulc, ffulc = x, fu
+        xm = 0.5 * (a + b)
+        tol1 = sqrt_eps * abs(xf) + xatol / 3.0
+        tol2 = 2.0 * tol1
+    return xf, fx, num
 
 
 BatchValueFunction = Callable[[IntArray, FloatArray], FloatArray]
@@ -311,7 +411,17 @@ def greedy_actions_batch(
     mid_values = value_of(mid_states.astype(np.int64), mids[:, None]) if len(mids) else mids
     best_a, best_v, lo, hi = _brackets_from(samples, values, mid_states, mids, mid_values)
     calls = 2
-    open_ = np.flatnonzero(hi > lo)
+    searching = hi > lo
+    on_bound = np.flatnonzero((best_a >= high) | (best_a <= low))
+    if len(on_bound):  # as bound_probe, for every state whose best lies on a bound
+        step = params.tolerance * (high - low)
+        probes = np.where(best_a[on_bound] >= high, high - step, low + step)
+        probe_values = value_of(on_bound, probes[:, None])
+        calls += 1
+        better = probe_values > best_v[on_bound]
+        searching[on_bound[~better]] = False
+        best_a[on_bound[better]], best_v[on_bound[better]] = probes[better], probe_values[better]
+    open_ = np.flatnonzero(searching)
     if len(open_):
         x, fx, used = brent_bounded_batch(
             lambda idx, a: -value_of(open_[idx], a),
@@ -366,16 +476,32 @@ def greedy_at_scaled_state(
     action_high: FloatArray,
     action_span: FloatArray,
     params: SearchParams,
+    answer_one: Callable[[FloatArray], float] | None = None,
 ) -> GreedyAction:
     """greedy_action at one state for an approximator over scaled inputs: the search
-    proposes raw actions, which are scaled and appended to the state."""
+    proposes raw actions, which are scaled and appended to the state. ``answer_one``, if
+    given, answers single queries (d,) with the same value ``answer`` would, more cheaply."""
+    ds = len(scaled_state)
+    query = np.empty(ds + len(action_low))
+    query[:ds] = scaled_state
 
     def value_of(actions: FloatArray) -> FloatArray:
         scaled_actions = (actions - action_low) / action_span  # (n, action dims)
+        if answer_one is not None and len(actions) == 1:
+            query[ds:] = scaled_actions[0]
+            return np.array([answer_one(query)])
         repeated = np.broadcast_to(scaled_state, (len(actions), len(scaled_state)))
         return answer(np.hstack([repeated, scaled_actions]))
 
-    return greedy_action(value_of, action_low, action_high, params)
+    value_one = None
+    if answer_one is not None and len(action_low) == 1:
+        low, span = float(action_low[0]), float(action_span[0])
+
+        def value_one(a: float) -> float:
+            query[ds] = (a - low) / span
+            return answer_one(query)
+
+    return greedy_action(value_of, action_low, action_high, params, value_one)
 
 
 def greedy_at_scaled_states(

@@ -11,8 +11,6 @@ choice, the locally weighted average (algorithm 7, 4.7.1).
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from enum import IntEnum
 from pathlib import Path
@@ -29,70 +27,14 @@ from learner.action_search import (
 )
 from learner.bandwidth import select_bandwidth
 from learner.hull import inside_hull
-from learner.kdtree import KDTree, Neighbours
+from learner.kdtree import KDTree
 from learner.local_fit import hull_and_fit_few, hull_and_fit_one
 from learner.lwr import lwa_predict, lwr_predict
+from learner.neighbour_pool import PooledNeighbours, PooledSearch
 from learner.types import BoolArray, FloatArray, IntArray
 
-FEW_QUERIES = 8  # up to this many queries, one LAPACK QR each beats the batched code
-
-
-POOL_FACTOR = 4  # a greedy search at one state gathers this many times k candidates once
-
-
-class NeighbourPool:
-    """The K nearest stored points of one query, reused for queries near it while that is
-    provably exact: a pool point set whose k-th nearest to q lies strictly within
-    D_K - |q - q0| of q contains q's true k nearest (every point outside the pool is at
-    least D_K from q0). Otherwise it answers None and the tree is asked.
-    """
-
-    def __init__(self, tree: KDTree, centre: FloatArray, size: int) -> None:
-        found = tree.query(centre[None, :], size)
-        keep = found.indices[0] >= 0
-        self.centre = centre
-        self.indices = found.indices[0][keep]
-        self.points = tree.points[self.indices]
-        # Fewer stored points than asked for: the pool holds all of them, always exact.
-        self.reach = found.distances[0][-1] if keep.all() else np.inf
-
-    def query(self, q: FloatArray, k: int):
-        if len(self.indices) < k:
-            return None
-        distances = np.linalg.norm(self.points - q, axis=1)
-        order = np.lexsort((self.indices, distances))[:k]
-        if not distances[order[-1]] + np.linalg.norm(q - self.centre) < self.reach:
-            return None
-        return Neighbours(self.indices[order][None, :], distances[order][None, :])
-
-
-class PooledSearch:
-    """The k-nearest search during one greedy search: single queries come from a
-    NeighbourPool, re-centred on the query whenever it cannot answer exactly; batches and
-    queries outside a search go to the tree."""
-
-    def __init__(self) -> None:
-        self.active = False
-        self.pool: NeighbourPool | None = None
-
-    @contextmanager
-    def session(self) -> Iterator[None]:
-        """Pool the single queries made inside the block (one greedy search)."""
-        self.active = True
-        try:
-            yield
-        finally:
-            self.active, self.pool = False, None
-
-    def query(self, tree: KDTree, queries: FloatArray, k: int) -> Neighbours:
-        if self.active and len(queries) == 1 and len(tree):
-            found = self.pool.query(queries[0], k) if self.pool is not None else None
-            if found is None:
-                self.pool = NeighbourPool(tree, queries[0], POOL_FACTOR * k)
-                found = self.pool.query(queries[0], k)
-            if found is not None:
-                return found
-        return tree.query(queries, k)
+FEW_QUERIES = 150  # up to this many confident queries, small LAPACK QRs beat the batched
+# code (measured: ~25 us a query against the batched code's ~0.7 ms fixed cost)
 
 
 class Source(IntEnum):
@@ -226,6 +168,7 @@ class Hedger:
         self.predictions = 0
         self.confident = 0
         self._search = PooledSearch()
+        self._kappa_reach = float(np.sqrt(-np.log(self.params.kappa)))  # radius / bandwidth
         self._check_default_inside_bounds()
 
     # ---- sizes and counters -------------------------------------------------------------
@@ -307,18 +250,38 @@ class Hedger:
         return fixed
 
     def _predict_one(self, query: FloatArray) -> tuple[Prediction, Neighbourhood]:
-        """_predict_scaled for a single query, with a fraction of the array operations."""
+        """_predict_scaled for a single query (d,)."""
+        value, source, reason, found, weights, mask, bandwidth = self._answer_one(query)
+        prediction = Prediction(np.array([value]), np.array([source]), np.array([reason]))
+        near = Neighbourhood(
+            found.indices, weights[np.newaxis], mask[np.newaxis], np.array([bandwidth])
+        )
+        return prediction, near
+
+    def _value_one(self, query: FloatArray) -> float:
+        """The value at one scaled query (d,): what the greedy search's Brent stage asks."""
+        return self._answer_one(query)[0]
+
+    def _answer_one(self, query: FloatArray):
+        """Algorithm 7 for one query in Python floats, where numpy's per-call cost would
+        dominate: (value, source, reason, neighbours, weights (k,), mask (k,), bandwidth)."""
         p = self.params
-        near = self._neighbourhood(query[None, :])
-        mask = near.mask[0]
+        found = self._search.query(self.tree, query[np.newaxis], p.k)
+        indices, distances = found.indices[0], found.distances[0]
+        bandwidth = self._bandwidth_of(int(indices[0]))
+        radius = bandwidth * self._kappa_reach
+        mask = (indices >= 0) & (distances <= radius)
+        scaled = distances / bandwidth
+        weights = np.exp(-(scaled * scaled)) * mask  # the Gaussian kernel (4.5.1)
         value, source, reason = p.default_q, Source.DEFAULT, Reason.TOO_FEW_POINTS
-        if mask.all():
-            indices = near.indices[0]
+        # Distances are sorted and unused slots come last: all within iff the last is.
+        if indices[-1] >= 0 and float(distances[-1]) <= radius:
+            points = found.points if isinstance(found, PooledNeighbours) else None
             inside, fitted = hull_and_fit_one(
-                self.tree.points[indices],
+                self.tree.points[indices] if points is None else points[0],
                 self.values[indices],
                 query,
-                near.weights[0],
+                weights,
                 p.use_hull,
             )
             q_min, q_max = self.q_bounds()
@@ -328,14 +291,20 @@ class Hedger:
                 reason = Reason.OUT_OF_BOUNDS
             else:
                 value, source, reason = fitted, Source.LWR, Reason.CONFIDENT
-        if source != Source.LWR and p.use_lwa and mask.any():
-            weights = near.weights[0][mask]
-            value = float(weights @ self.values[near.indices[0][mask]] / weights.sum())
+        if source != Source.LWR and p.use_lwa and mask[0]:
+            used = weights[mask]
+            value = float(used @ self.values[indices[mask]] / used.sum())
             source = Source.LWA
         self.predictions += 1
-        self.confident += int(source == Source.LWR)
-        prediction = Prediction(np.array([value]), np.array([source]), np.array([reason]))
-        return prediction, near
+        self.confident += source == Source.LWR
+        return value, source, reason, found, weights, mask, bandwidth
+
+    def _bandwidth_of(self, nearest: int) -> float:
+        """_bandwidth_for one query's nearest point, as a Python float."""
+        if nearest < 0 or not self.params.auto_bandwidth or not self.leaf_bandwidth:
+            return self.params.bandwidth
+        leaf = int(self.tree.leaf_of_point[nearest])
+        return self.leaf_bandwidth.get(leaf, self.params.bandwidth)
 
     def _predict_scaled(self, queries: FloatArray) -> tuple[Prediction, Neighbourhood]:
         m, p = len(queries), self.params
@@ -419,6 +388,7 @@ class Hedger:
                 self.action_high,
                 self.span[ds:],
                 self.params.search,
+                answer_one=self._value_one if len(self.tree) else None,
             )
 
     def greedy_many(self, states: FloatArray) -> BatchGreedy:
@@ -453,9 +423,10 @@ class Hedger:
         if not np.isfinite(reward):
             raise ValueError(f"reward must be finite, got {reward}")
         self.observe_reward(float(reward))
-        q_next = 0.0 if terminal else self.greedy(next_state).value
         query = self.scale(state, action)
-        prediction, near = self._predict_scaled(query)
+        with self._search.session():  # s' and s are near: the search's pool serves both
+            q_next = 0.0 if terminal else self.greedy(next_state).value
+            prediction, near = self._predict_scaled(query)
         q_old = float(prediction.values[0])
         q_new = q_old + self.params.alpha * (reward + self.params.gamma * q_next - q_old)
         if self.params.smoothing:

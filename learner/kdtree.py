@@ -194,6 +194,16 @@ class KDTree:
         return view
 
     @property
+    def dims(self) -> int:
+        """Coordinates per point."""
+        return self._dims
+
+    def distances(self, rows: npt.ArrayLike, indices: IndexArray) -> FloatArray:
+        """Distances from rows (r, dims) to stored points ``indices`` (r, c), by the formula
+        every query uses, so they equal the distances a query returns bit for bit."""
+        return self._distances(np.asarray(rows, dtype=float), np.asarray(indices))
+
+    @property
     def n_leaves(self) -> int:
         """Number of leaves; an empty tree has one empty leaf, id 0."""
         return self._n_leaves

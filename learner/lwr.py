@@ -148,7 +148,7 @@ def ridge_qr(columns: FloatArray, n_coefficients: int) -> RidgeQR:
     q, r, ok = gram_schmidt(columns, n_coefficients)  # rho = 0 for everyone first
     ridge = np.where(ok, 0.0, np.inf)
     pending = np.flatnonzero(~ok)
-    for rho in _ridge_schedule()[1:]:
+    for rho in RIDGE_SCHEDULE[1:]:
         if pending.size == 0:
             break
         augmented = _ridge_rows(columns[:, :, pending], n_coefficients, rho)
@@ -258,6 +258,10 @@ def _ridge_schedule() -> list[float]:
     """0, then RIDGE_START, RIDGE_START * RIDGE_GROWTH, ... up to RIDGE_MAX."""
     n_steps = round(np.log(RIDGE_MAX / RIDGE_START) / np.log(RIDGE_GROWTH))
     return [0.0] + [RIDGE_START * RIDGE_GROWTH**i for i in range(n_steps + 1)]
+
+
+RIDGE_SCHEDULE = tuple(_ridge_schedule())
+"""Algorithm 2's ridges in the order tried: 0, 1e-10, 1e-9, ..., RIDGE_MAX."""
 
 
 def _weighted_mean(y: FloatArray, w: FloatArray) -> FloatArray:

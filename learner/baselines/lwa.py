@@ -21,8 +21,9 @@ import numpy as np
 
 from learner.action_search import GreedyAction, SearchParams
 from learner.baselines.base import Baseline, check_learning_params
-from learner.hedger import PooledSearch, Prediction, Reason, Source
+from learner.hedger import Prediction, Reason, Source
 from learner.kdtree import KDTree
+from learner.neighbour_pool import PooledSearch
 from learner.types import BoolArray, FloatArray, IntArray
 
 

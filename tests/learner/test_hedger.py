@@ -194,6 +194,7 @@ def test_few_query_path_agrees_with_the_batched_code():
 
 def test_greedy_search_pool_answers_exactly_what_the_tree_answers(monkeypatch):
     import learner.hedger as hedger_module
+    from learner.neighbour_pool import NeighbourPool
 
     hedger = filled(FIXED, lambda p: np.sin(3 * p[0]) - (p[2] - 0.4 * p[1]) ** 2, n_side=9)
     states = np.random.default_rng(6).uniform(0, 1, size=(25, 2))
@@ -205,14 +206,20 @@ def test_greedy_search_pool_answers_exactly_what_the_tree_answers(monkeypatch):
         direct = [hedger.greedy(s) for s in states]
     for a, b in zip(pooled, direct, strict=True):
         assert a.action[0] == b.action[0] and a.value == b.value
-    centre = np.array([0.5, 0.5, 0.5])
-    pool = hedger_module.NeighbourPool(hedger.tree, centre, 40)
-    for q in centre + np.random.default_rng(7).uniform(-0.05, 0.05, size=(50, 3)):
-        found = pool.query(q, 8)
+    pool = NeighbourPool(hedger.tree, 40)
+    pool.add_centres(np.array([[0.5, 0.5, 0.5], [0.2, 0.7, 0.4]]))
+    queries = pool.centres[:1] + np.random.default_rng(7).uniform(-0.15, 0.15, size=(50, 3))
+    truth = hedger.tree.query(queries, 8)
+    together, exact = pool.query(queries, 8)
+    assert 0 < exact.sum() < len(queries)  # both outcomes happen, so both are checked
+    np.testing.assert_array_equal(together.indices[exact], truth.indices[exact])
+    np.testing.assert_array_equal(together.distances[exact], truth.distances[exact])
+    for row, q in enumerate(queries):
+        found = pool.query_one(q, 8)
+        assert (found is not None) == exact[row]
         if found is not None:
-            truth = hedger.tree.query(q[None, :], 8)
-            np.testing.assert_array_equal(found.indices, truth.indices)
-            np.testing.assert_array_equal(found.distances, truth.distances)
+            np.testing.assert_array_equal(found.indices, truth.indices[row : row + 1])
+            np.testing.assert_array_equal(found.distances, truth.distances[row : row + 1])
 
 
 def schaal_atkeson(x, y):
@@ -264,7 +271,7 @@ def test_per_leaf_bandwidths_match_the_best_single_bandwidth_in_hindsight():
 def test_greedy_search_uses_the_pool(monkeypatch):
     import learner.hedger as hedger_module
 
-    hedger = filled(FIXED, linear, n_side=6)
+    hedger = filled(FIXED, lambda p: np.sin(3 * p[0]) - (p[2] - 0.4 * p[1]) ** 2, n_side=6)
     tree_queries = []
     original = hedger_module.KDTree.query
 
