@@ -24,10 +24,12 @@ class Bench:
 def all_benches() -> list[Bench]:
     """Every bench, in the order ``jaql bench --help`` lists them."""
     from learner.experiments import (
+        ablation,
         fixed_policies,
         homing_random,
         line_car,
         mountain_car,
+        optimal,
         robot_tasks,
         robot_worlds,
         speed,
@@ -35,10 +37,12 @@ def all_benches() -> list[Bench]:
 
     return [
         *fixed_policies.BENCHES,
+        *optimal.BENCHES,
         *robot_worlds.BENCHES,
         *speed.BENCHES,
         *mountain_car.BENCHES,
         *line_car.BENCHES,
         *robot_tasks.BENCHES,
         *homing_random.BENCHES,
+        *ablation.BENCHES,
     ]
