@@ -30,6 +30,8 @@ CASES = [
     (lambda a: a, 1.0),  # maximum at the upper bound (bang-bang)
     (lambda a: -a + 0.1 * np.sin(5 * a), -1.0),  # at the lower bound, with ripples
     (lambda a: np.cos(3 * np.pi * a) + 0.3 * a, 2 / 3),  # three peaks, the right one highest
+    (lambda a: -((a - 0.98) ** 2), 0.98),  # just inside the bound: the bound probe must see it
+    (lambda a: -((a + 0.995) ** 2), -0.995),  # and at the lower bound
 ]
 
 
@@ -99,6 +101,26 @@ def test_batched_brent_takes_scipys_steps_on_every_bracket():
         )
         assert x[i] == pytest.approx(ref.x, abs=1e-8)  # the same steps, up to rounding
         assert fx[i] == pytest.approx(ref.fun, abs=1e-10)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_scalar_brent_takes_scipys_steps(seed):
+    from scipy.optimize import minimize_scalar
+
+    from learner.action_search import brent_bounded
+
+    rng = np.random.default_rng(seed)
+    centre, width = rng.uniform(-1, 1), rng.uniform(1, 8)
+
+    def f(a):
+        return -np.cos(width * (a - centre)) + 0.1 * a**3
+
+    for maxiter in (3, 10, 50):
+        x, fx, used = brent_bounded(f, -1.0, 1.0, 1e-4, maxiter)
+        ref = minimize_scalar(
+            f, bounds=(-1, 1), method="bounded", options={"xatol": 1e-4, "maxiter": maxiter}
+        )
+        assert x == ref.x and fx == ref.fun and used == ref.nfev  # the very same steps
 
 
 def test_batched_greedy_equals_one_state_at_a_time():
