@@ -25,6 +25,7 @@ def all_benches() -> list[Bench]:
     """Every bench, in the order ``jaql bench --help`` lists them."""
     from learner.experiments import (
         ablation,
+        compare,
         fixed_policies,
         homing_random,
         line_car,
@@ -45,4 +46,5 @@ def all_benches() -> list[Bench]:
         *robot_tasks.BENCHES,
         *homing_random.BENCHES,
         *ablation.BENCHES,
+        *compare.BENCHES,
     ]
