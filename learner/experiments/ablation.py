@@ -13,13 +13,18 @@ import numpy as np
 from scipy import stats
 
 from learner.experiments.benches import Bench
-from learner.experiments.mountain_car import LEARNERS, MountainCarProtocol, evaluate, make_hedger
+from learner.experiments.mountain_car import (
+    LEARNERS,
+    MountainCarProtocol,
+    demonstrate,
+    evaluate,
+    make_hedger,
+)
 from learner.experiments.runner import run_learning_episode
 from learner.experiments.statistics import PERCENTAGES, curve_summary, mean_ci
 from learner.hedger import HedgerParams
 from learner.jaql import JaqlAgent, JaqlParams, Phase
-from sim.mountain_car import DEMONSTRATION_START, MountainCarEnv
-from sim.policies.mountain_car import EnergyPumpingDriver
+from sim.mountain_car import MountainCarEnv
 
 Curve = list[dict[str, float]]
 """One experiment's evaluations: {"runs": n, "reward": ..., "steps": ..., ...} per point."""
@@ -29,7 +34,6 @@ HIGHER_IS_BETTER = {"reward": True, "steps": False, "success": True}  # fewer st
 LEVEL = 0.95  # confidence level of the intervals and of the tests (6.2)
 POINTS = ("final", "curve")  # a metric at the final evaluation, or averaged over the curve
 DISSERTATION_RUNS = 500  # phase-two runs per experiment in 6.1.1
-DRIVER_SEED_OFFSET = 10_000  # the demonstrator's seed is seed + this, as in run_seed
 NO_Q_BOUNDS = (-1e9, 1e9)  # declared reward bounds so wide that no Q-value falls outside them
 PRINTED_ROWS = 12  # about this many evaluations of a learning curve are printed
 
@@ -117,22 +121,6 @@ def all_combinations() -> list[Combination]:
 
 
 # ---- one experiment -----------------------------------------------------------------------
-def demonstrate(
-    env: MountainCarEnv, agent: JaqlAgent, protocol: MountainCarProtocol, seed: int
-) -> None:
-    """Phase one: the energy-pumping stand-in drives from rest, seeded as run_seed seeds it."""
-    driver = EnergyPumpingDriver(np.random.default_rng(seed + DRIVER_SEED_OFFSET))
-    for _ in range(protocol.demonstrations):
-        run_learning_episode(
-            env,
-            agent,
-            Phase.ONE,
-            protocol.max_steps,
-            demonstrator=driver,
-            options={"state": DEMONSTRATION_START},
-        )
-
-
 def point_text(point: dict[str, float]) -> str:
     """One evaluation's three metrics on one line."""
     return (

@@ -124,6 +124,23 @@ def evaluate(value_function: ValueFunction, protocol: MountainCarProtocol) -> di
     }
 
 
+DRIVER_SEED_OFFSET = 10_000  # the demonstrator's generator is seeded with seed + this
+
+
+def demonstrate(env: gym.Env, agent: JaqlAgent, protocol: MountainCarProtocol, seed: int) -> None:
+    """Phase one (6.2): the energy-pumping stand-in drives from rest, the agent watches."""
+    driver = EnergyPumpingDriver(np.random.default_rng(seed + DRIVER_SEED_OFFSET))
+    for _ in range(protocol.demonstrations):
+        run_learning_episode(
+            env,
+            agent,
+            Phase.ONE,
+            protocol.max_steps,
+            demonstrator=driver,
+            options={"state": DEMONSTRATION_START},
+        )
+
+
 def run_seed(
     seed: int, protocol: MountainCarProtocol, learner: str = "hedger", progress: bool = False
 ) -> list[dict[str, float]]:
@@ -141,16 +158,7 @@ def run_seed(
         rng,
         JaqlParams(epsilon=protocol.epsilon, sigma=protocol.sigma),
     )
-    driver = EnergyPumpingDriver(np.random.default_rng(seed + 10_000))
-    for _ in range(protocol.demonstrations):
-        run_learning_episode(
-            training_env,
-            agent,
-            Phase.ONE,
-            protocol.max_steps,
-            demonstrator=driver,
-            options={"state": DEMONSTRATION_START},
-        )
+    demonstrate(training_env, agent, protocol, seed)
     curve = [{"runs": 0, **evaluate(value_function, protocol)}]
     for run in range(1, protocol.runs + 1):
         run_learning_episode(training_env, agent, Phase.TWO, protocol.max_steps)
