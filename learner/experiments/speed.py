@@ -24,15 +24,27 @@ def smooth_value(points: FloatArray) -> FloatArray:
     return np.sin(3 * points[:, 0]) * np.cos(2 * points[:, 1]) + 0.5 * points[:, -1]
 
 
-def filled_hedger(dims: int, n: int, rng: np.random.Generator) -> Hedger:
-    """A HEDGER with n points on a smooth surface; one action dimension, dims - 1 state."""
+def interior_value(points: FloatArray) -> FloatArray:
+    """A surface whose best action lies inside the range, at 0.2 + 0.6 x_0, shape (n,)."""
+    best = 0.2 + 0.6 * points[:, 0]
+    return np.sin(3 * points[:, 0]) * np.cos(2 * points[:, 1]) - 2 * (points[:, -1] - best) ** 2
+
+
+def filled_hedger(
+    dims: int,
+    n: int,
+    rng: np.random.Generator,
+    surface: Callable[[FloatArray], FloatArray] = smooth_value,
+) -> Hedger:
+    """A HEDGER with n points on a smooth surface; one action dimension, dims - 1 state.
+    The default surface's best action is on the upper bound at every state."""
     params = HedgerParams(
         auto_bandwidth=False, bandwidth=0.15, reward_bounds=(-2.0, 2.0), k=max(10, dims + 2)
     )
     zeros, ones = np.zeros(dims - 1), np.ones(dims - 1)
     hedger = Hedger(zeros, ones, [0.0], [1.0], params)
     points = rng.random((n, dims))
-    values = smooth_value(points) * (1 - hedger.params.gamma)
+    values = surface(points) * (1 - hedger.params.gamma)
     for point, value in zip(points, values, strict=True):
         hedger.add_point(point[:-1], point[-1:], float(value))
     return hedger
@@ -82,6 +94,8 @@ def measure_case(dims: int, n: int, seed: int, budget: float) -> dict[str, Any]:
         "greedy_per_s": rate(lambda: hedger.greedy(states[0]), 1, budget),
         "steps_per_s": rate(step, 1, budget),
     }
+    inside = filled_hedger(dims, n, np.random.default_rng(seed + 1), interior_value)
+    fast["greedy_interior_per_s"] = rate(lambda: inside.greedy(states[0]), 1, budget)
     scaled = hedger.scale(queries[:, :-1], queries[:, -1:])
 
     def naive_greedy() -> None:
@@ -120,12 +134,14 @@ def print_case(case: dict[str, Any]) -> None:
         ("predict_per_s", "single prediction"),
         ("batch_predict_per_s", f"batched ({BATCH})"),
         ("greedy_per_s", "greedy action"),
+        ("greedy_interior_per_s", "greedy, inside"),
         ("steps_per_s", "learning step"),
     ):
-        print(
-            f"  {label:22s} {case[key]:12,.0f} {case['naive'][key]:10,.0f} "
-            f"{case['speedup'][key]:7.1f}x"
-        )
+        if key in case["naive"]:
+            naive = f"{case['naive'][key]:10,.0f} {case['speedup'][key]:7.1f}x"
+        else:  # the naive way's greedy search costs the same wherever the maximum is
+            naive = f"{'':10s} {'':8s}"
+        print(f"  {label:22s} {case[key]:12,.0f} {naive}")
 
 
 TARGETS = (
