@@ -24,6 +24,7 @@ import numpy as np
 
 from learner.experiments.runner import evaluate_greedy
 from learner.jaql import Actor, Experience, JaqlAgent, JaqlParams, ValueFunction
+from learner.show_and_tell import mark_observations
 from server.catalog import (
     WORLDS,
     WorldSpec,
@@ -49,7 +50,6 @@ from server.schemas import (
     WorldEdit,
 )
 from server.schemas import Session as SessionModel
-from sim.robot.geometry import clearance
 
 LOG_NAME = "log.jsonl"
 STATE_META = "learner.json"  # which saved learner file holds how many log lines
@@ -57,7 +57,9 @@ log = logging.getLogger("jaql.sessions")
 Q_SAMPLES = 31  # actions sampled for the Q-curve plot
 GRID_CHUNK = 16  # value-map states per greedy search under the lock (a few ms)
 GRID_PAUSE = 0.001  # [s] between chunks: the plot yields to the control loop
-ACTIONS_PER_MARK = 10  # random actions stored with each show-and-tell mark (5.5.3)
+ACTIONS_PER_MARK = 10  # random actions stored with each view of a show-and-tell mark (5.5.3)
+MARK_VIEWS = 5  # laser scans of a marked robot pose, each with its own noise; a car state is
+# exact, so one view of it is all there is
 TAKEOVER_THRESHOLD = 0.05  # |stick| above this in phase two: the person takes over
 LEARNER_SETTINGS = (
     "alpha",
@@ -130,8 +132,19 @@ class MarkRecord:
     id: int
     reward: float
     place: list[float]
-    observation: list[float]
-    actions: list[list[float]]  # the random actions stored with it
+    observation: list[float]  # the first view (logs before several views hold only this)
+    actions: list[list[float]]  # the random actions, in equal blocks, one block per view
+    observations: list[list[float]] = field(default_factory=list)  # every view of the place
+
+    def __post_init__(self) -> None:
+        if not self.observations:  # an older log: the one observation is the only view
+            self.observations = [self.observation]
+
+    def pairs(self) -> Iterable[tuple[list[float], list[float]]]:
+        """(view, action) pairs: action j goes with view j * n_views // n_actions."""
+        n_views, n_actions = len(self.observations), len(self.actions)
+        for j, action in enumerate(self.actions):
+            yield self.observations[j * n_views // n_actions], action
 
     def model(self) -> Mark:
         return Mark(id=self.id, reward=self.reward, observation=self.observation, place=self.place)
@@ -289,6 +302,7 @@ class Session:
                 record["place"],
                 record["observation"],
                 record["actions"],
+                record.get("observations", []),
             )
             self._apply_mark(mark, learn)
         elif kind == "world":
@@ -301,13 +315,12 @@ class Session:
             self.phase, self.driver = record["phase"], record["driver"]
 
     def _apply_mark(self, mark: MarkRecord, learn: bool = True) -> None:
-        """Show-and-tell (5.5.3): the place, paired with random actions, gets the reward as a
-        terminal value; the reward also widens the learner's reward range."""
+        """Show-and-tell (5.5.3): every view of the place, paired with random actions, gets the
+        reward as a terminal value; the reward also widens the learner's reward range."""
         if learn:
             self.value_function.observe_reward(mark.reward)
-            for action in mark.actions:
-                observation, action = np.array(mark.observation), np.array(action)
-                self.value_function.add_point(observation, action, mark.reward)
+            for observation, action in mark.pairs():
+                self.value_function.add_point(np.array(observation), np.array(action), mark.reward)
         self.marks.append(mark)
         self.next_mark = max(self.next_mark, mark.id + 1)
 
@@ -849,35 +862,42 @@ class Session:
             self.agent.work()  # the replay applies marks after every earlier backup
             self._check_place(place)
             place = place if place is not None else place_of(self.env)
-            observation = self._observation_at(place)
+            views = [_floats(view) for view in self._views_at(place)]
             low, high = self.env.action_space.low, self.env.action_space.high
-            actions = [self.rng.uniform(low, high).tolist() for _ in range(ACTIONS_PER_MARK)]
-            mark = MarkRecord(
-                self.next_mark, reward, [float(v) for v in place], _floats(observation), actions
-            )
+            count = ACTIONS_PER_MARK * len(views)
+            actions = [self.rng.uniform(low, high).tolist() for _ in range(count)]
+            place = [float(v) for v in place]
+            mark = MarkRecord(self.next_mark, reward, place, views[0], actions, views)
             self._record({"kind": "mark", **mark.__dict__})
             self._apply_mark(mark)
             self._note_release(mark=True)
             return mark.model()
 
-    def _observation_at(self, place: list[float]) -> np.ndarray:
+    def _views_at(self, place: list[float]) -> list[np.ndarray]:
         """What the learner would observe there: the state itself in the car worlds; in the
-        robot worlds the features of a scan taken from that pose (the robot stays put)."""
+        robot worlds MARK_VIEWS scans from that pose through the feature pipeline, each in a
+        fresh copy of the world with this session's layout (the robot stays put)."""
         if not self.spec.robot:
             box = self.env.observation_space
-            return np.clip(np.asarray(place, dtype=float), box.low, box.high)
+            return [np.clip(np.asarray(place, dtype=float), box.low, box.high)]
         base = self.env.unwrapped
-        if base.geometry.circles.size or base.geometry.walls.size:
-            if clearance(np.asarray(place[:2]), base.geometry) < base.kinematics.radius:
-                raise SessionError(f"place {place} is inside a wall or obstacle; choose a free one")
-        pose = np.asarray(place, dtype=float)
-        saved = base.pose, base.odometry
-        base.pose, base.odometry = pose, pose.copy()
+        layout = {}
+        if self.world == "obstacles":
+            layout = {
+                "goal": base.goal.tolist(),
+                "obstacles": base.geometry.circles[:, :2].tolist(),
+            }
         try:
-            observation, _ = base.features_of(base.scan_from(pose))
-        finally:
-            base.pose, base.odometry = saved
-        return observation
+            views = mark_observations(
+                lambda: self.spec.build(self.parameters),
+                place,
+                n_views=MARK_VIEWS,
+                rng=self.rng,
+                options=layout,
+            )
+        except ValueError as error:  # in a wall, outside the world, no features found
+            raise SessionError(str(error)) from error
+        return list(views)
 
     def remove_mark(self, mark_id: int) -> list[Any]:
         with self.lock:

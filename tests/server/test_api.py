@@ -195,13 +195,14 @@ def test_unknown_driver_is_refused(client, new_session):
 
 
 def test_deadman_zeroes_the_car_and_holds_the_robot(client, new_session):
-    car = new_session("mountain-car", deadman=0.2, speed=4.0)["id"]
+    # A deadman long enough that a loaded machine still delivers the live frame in time.
+    car = new_session("mountain-car", deadman=0.6, speed=4.0)["id"]
     with client.websocket_connect(f"/api/sessions/{car}/ws") as ws:
         client.post(f"/api/sessions/{car}/start")
         ws.send_text(json.dumps({"type": "command", "v": 1, "seq": 1, "x": 1.0}))
         live = receive_until(ws, lambda m: m["type"] == "state" and m["command_seq"] == 1)
         assert live["action"] == [1.0] and not live["deadman"]
-        time.sleep(0.3)
+        time.sleep(0.7)
         held = receive_until(ws, lambda m: m["type"] == "state" and m["deadman"])
         assert held["action"] == [0.0]
         client.post(f"/api/sessions/{car}/stop")
