@@ -158,3 +158,32 @@ def test_lines_left_unsynced_by_a_pause_are_synced_when_due(tmp_path, monkeypatc
     assert session_log.sync_if_due() and len(synced) == before + 1
     assert not session_log.sync_if_due()  # nothing new since
     session_log.close()
+
+
+def test_a_mark_logged_before_several_views_replays_as_one_view(tmp_path):
+    # Logs written before robot marks stored five scans hold one observation and ten actions.
+    with make_client(tmp_path / "data") as client:
+        sid = client.post("/api/sessions", json={"world": "corridor"}).json()["id"]
+        client.post(f"/api/sessions/{sid}/marks", json={"reward": 1.0, "place": [8.0, 1.0, 0.0]})
+        directory = client.app.state.store.get(sid).directory
+    (directory / STATE_META).unlink(missing_ok=True)
+    new = Session.restore(directory)
+    assert len(new.value_function) == 50  # five views, ten actions each
+    log_path = directory / LOG_NAME
+    lines = log_path.read_text().splitlines()
+    for row, line in enumerate(lines):
+        record = json.loads(line)
+        if record.get("kind") == "mark":
+            old = {key: value for key, value in record.items() if key != "observations"}
+            old["actions"] = record["actions"][:10]
+            lines[row] = json.dumps(old)
+            mark = old
+    log_path.write_text("\n".join(lines) + "\n")
+    old_session = Session.restore(directory)
+    assert len(old_session.value_function) == 10
+    stored = old_session.value_function.tree.points
+    first = old_session.value_function.scale(
+        np.array([mark["observation"]] * 10), np.array(mark["actions"])
+    )
+    np.testing.assert_array_equal(stored, first)
+    assert np.all(old_session.value_function.values[:10] == 1.0)
