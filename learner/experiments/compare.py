@@ -13,7 +13,7 @@ from scipy import stats
 
 from learner.experiments.benches import Bench
 
-HIGHER_IS_BETTER = {"reward": True, "steps": False, "success": True, "non_default": True}
+HIGHER_IS_BETTER = {"reward": True, "steps": False, "success": True}  # performance, not coverage
 
 
 def seed_values(figures: dict[str, Any], runs: int, metric: str, name: str) -> list[float]:
