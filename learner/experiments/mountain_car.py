@@ -183,6 +183,9 @@ LEARNERS: dict[str, dict[str, Any]] = {
     # equal weights, 91 % with the action weighted 3; weight 2: 69 %, weight 5: 81 %).
     # k = 15 rather than 10: seed 1 after 30 runs, 99 % against 67 %.
     "hedger": {"input_weights": (1.0, 1.0, 3.0), "k": 15},
+    # The ablation (jaql bench ablation, 20 runs) found automatic bandwidth worse here: the
+    # same HEDGER with the fixed bandwidth (0.15 in scaled units) instead.
+    "hedger-fixed-bandwidth": {"input_weights": (1.0, 1.0, 3.0), "k": 15, "auto_bandwidth": False},
 }
 """HEDGER variants: overrides of HedgerParams."""
 
