@@ -413,9 +413,8 @@ def greedy_actions_batch(
     calls = 2
     searching = hi > lo
     on_bound = np.flatnonzero((best_a >= high) | (best_a <= low))
-    if len(on_bound):  # as bound_probe, for every state whose best lies on a bound
-        step = params.tolerance * (high - low)
-        probes = np.where(best_a[on_bound] >= high, high - step, low + step)
+    if len(on_bound):  # every state whose best lies on a bound gets its probe
+        probes = np.array([bound_probe(float(a), low, high, params) for a in best_a[on_bound]])
         probe_values = value_of(on_bound, probes[:, None])
         calls += 1
         better = probe_values > best_v[on_bound]

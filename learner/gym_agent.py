@@ -70,14 +70,23 @@ def observation_bounds_of(
     low, high = box_bounds(env.observation_space, "observation")
     if observation_bounds is not None:
         return _given_observation_bounds(observation_bounds, len(low))
+    _require_finite(
+        low,
+        high,
+        "observation",
+        "HEDGER scales every input by finite bounds, so pass observation_bounds=(low, high) "
+        "with finite values covering the observations you expect",
+    )
+    return low, high
+
+
+def _require_finite(low: FloatArray, high: FloatArray, name: str, advice: str) -> None:
+    """A ValueError naming the first dimension of a Box with an infinite bound, and the fix."""
     for i in range(len(low)):
         if not (np.isfinite(low[i]) and np.isfinite(high[i])):
             raise ValueError(
-                f"observation dimension {i} has infinite bounds [{low[i]}, {high[i]}]; HEDGER "
-                f"scales every input by finite bounds, so pass observation_bounds=(low, high) "
-                f"with finite values covering the observations you expect"
+                f"{name} dimension {i} has infinite bounds [{low[i]}, {high[i]}]; {advice}"
             )
-    return low, high
 
 
 def _given_observation_bounds(bounds: tuple[Any, Any], dims: int) -> tuple[FloatArray, FloatArray]:
@@ -105,13 +114,13 @@ def _given_observation_bounds(bounds: tuple[Any, Any], dims: int) -> tuple[Float
 def action_bounds_of(env: gym.Env) -> tuple[FloatArray, FloatArray]:
     """Finite (low, high) of the action space."""
     low, high = box_bounds(env.action_space, "action")
-    for i in range(len(low)):
-        if not (np.isfinite(low[i]) and np.isfinite(high[i])):
-            raise ValueError(
-                f"action dimension {i} has infinite bounds [{low[i]}, {high[i]}]; JAQL searches "
-                f"and clips actions within finite bounds, so give the env a bounded Box "
-                f"action space (an ActionWrapper that declares one)"
-            )
+    _require_finite(
+        low,
+        high,
+        "action",
+        "JAQL searches and clips actions within finite bounds, so give the env a bounded Box "
+        "action space (an ActionWrapper that declares one)",
+    )
     return low, high
 
 

@@ -123,6 +123,18 @@ class Neighbourhood(NamedTuple):
     bandwidth: FloatArray  # (m,)
 
 
+class OneAnswer(NamedTuple):
+    """Algorithm 7's answer at one query, and the neighbourhood a learning step smooths."""
+
+    value: float
+    source: Source
+    reason: Reason
+    indices: IntArray  # (k,) stored point indices, -1 where missing
+    weights: FloatArray  # (k,) kernel weights, 0 outside the kappa radius
+    mask: BoolArray  # (k,) within the kappa radius
+    bandwidth: float
+
+
 class Update(NamedTuple):
     """One training step of algorithm 8."""
 
@@ -233,7 +245,7 @@ class Hedger:
     def _neighbourhood(self, queries: FloatArray) -> Neighbourhood:
         found = self._search.query(self.tree, queries, self.params.k)
         bandwidth = self._bandwidth_for(found.indices[:, 0])
-        radius = bandwidth * np.sqrt(-np.log(self.params.kappa))
+        radius = bandwidth * self._kappa_reach
         mask = (found.indices >= 0) & (found.distances <= radius[:, None])
         # The Gaussian kernel (4.5.1), zero outside the kappa radius.
         weights = np.where(mask, np.exp(-((found.distances / bandwidth[:, None]) ** 2)), 0.0)
@@ -251,20 +263,25 @@ class Hedger:
 
     def _predict_one(self, query: FloatArray) -> tuple[Prediction, Neighbourhood]:
         """_predict_scaled for a single query (d,)."""
-        value, source, reason, found, weights, mask, bandwidth = self._answer_one(query)
-        prediction = Prediction(np.array([value]), np.array([source]), np.array([reason]))
+        one = self._answer_one(query)
+        prediction = Prediction(
+            np.array([one.value]), np.array([one.source]), np.array([one.reason])
+        )
         near = Neighbourhood(
-            found.indices, weights[np.newaxis], mask[np.newaxis], np.array([bandwidth])
+            one.indices[np.newaxis],
+            one.weights[np.newaxis],
+            one.mask[np.newaxis],
+            np.array([one.bandwidth]),
         )
         return prediction, near
 
     def _value_one(self, query: FloatArray) -> float:
         """The value at one scaled query (d,): what the greedy search's Brent stage asks."""
-        return self._answer_one(query)[0]
+        return self._answer_one(query).value
 
-    def _answer_one(self, query: FloatArray):
+    def _answer_one(self, query: FloatArray) -> OneAnswer:
         """Algorithm 7 for one query in Python floats, where numpy's per-call cost would
-        dominate: (value, source, reason, neighbours, weights (k,), mask (k,), bandwidth)."""
+        dominate."""
         p = self.params
         found = self._search.query(self.tree, query[np.newaxis], p.k)
         indices, distances = found.indices[0], found.distances[0]
@@ -297,7 +314,7 @@ class Hedger:
             source = Source.LWA
         self.predictions += 1
         self.confident += source == Source.LWR
-        return value, source, reason, found, weights, mask, bandwidth
+        return OneAnswer(value, source, reason, indices, weights, mask, bandwidth)
 
     def _bandwidth_of(self, nearest: int) -> float:
         """_bandwidth_for one query's nearest point, as a Python float."""

@@ -19,7 +19,7 @@ from typing import NamedTuple
 import numpy as np
 
 from learner.kdtree import KDTree, Neighbours
-from learner.types import BoolArray, FloatArray, IntArray
+from learner.types import FloatArray, IntArray
 
 POOL_FACTOR = 4
 """A centre's pool share: this many times k nearest points (measured: 3-6 answer alike at
@@ -82,20 +82,6 @@ class NeighbourPool:
             candidates[order][None, :], nearest[None, :], self.member_points[centre][order][None]
         )
 
-    def query(self, queries: FloatArray, k: int) -> tuple[Neighbours, BoolArray]:
-        """k nearest of each query among its nearest centre's K, and whether that answer is
-        provably exact (every point not offered lies beyond reach - gap of that centre)."""
-        gaps = np.sqrt(((queries[:, None, :] - self.centres[None, :, :]) ** 2).sum(axis=2))
-        centre = gaps.argmin(axis=1)
-        candidates = self.members[centre]  # (m, K)
-        distances = self.tree.distances(queries, candidates)
-        order = np.argsort(distances, axis=1, kind="stable")[:, :k]
-        nearest = np.take_along_axis(distances, order, axis=1)
-        gap = np.take_along_axis(gaps, centre[:, None], axis=1)[:, 0]
-        bound = self.reach[centre] - gap * (1 + BOUND_SLACK)
-        exact = nearest[:, -1] * (1 + BOUND_SLACK) < bound
-        return Neighbours(np.take_along_axis(candidates, order, axis=1), nearest), exact
-
 
 class PooledSearch:
     """The k-nearest search of an approximator: inside ``session()`` (one greedy search)
@@ -129,14 +115,17 @@ class PooledSearch:
             self.pool = NeighbourPool(tree, size)
             return _first(self.pool.add_centres(queries), k)
         if len(queries) == 1:
-            one = self.pool.query_one(queries[0], k)
-            return one if one is not None else _first(self.pool.add_centres(queries), k)
-        found, exact = self.pool.query(queries, k)
-        if not exact.all():
-            unsure = np.flatnonzero(~exact)
-            more = _first(self.pool.add_centres(queries[unsure]), k)
-            found.indices[unsure], found.distances[unsure] = more.indices, more.distances
-        return found
+            return self._one(queries, k)
+        # A few queries at a time inside a search (bisection midpoints): one by one.
+        rows = [self._one(queries[i : i + 1], k) for i in range(len(queries))]
+        return Neighbours(
+            np.vstack([row.indices for row in rows]), np.vstack([row.distances for row in rows])
+        )
+
+    def _one(self, query: FloatArray, k: int) -> Neighbours | PooledNeighbours:
+        """One query (1, d) from the pool if provably exact, else from the tree (re-centring)."""
+        found = self.pool.query_one(query[0], k)
+        return found if found is not None else _first(self.pool.add_centres(query), k)
 
 
 def _first(found: Neighbours, k: int) -> Neighbours:

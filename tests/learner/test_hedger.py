@@ -210,16 +210,14 @@ def test_greedy_search_pool_answers_exactly_what_the_tree_answers(monkeypatch):
     pool.add_centres(np.array([[0.5, 0.5, 0.5], [0.2, 0.7, 0.4]]))
     queries = pool.centres[:1] + np.random.default_rng(7).uniform(-0.15, 0.15, size=(50, 3))
     truth = hedger.tree.query(queries, 8)
-    together, exact = pool.query(queries, 8)
-    assert 0 < exact.sum() < len(queries)  # both outcomes happen, so both are checked
-    np.testing.assert_array_equal(together.indices[exact], truth.indices[exact])
-    np.testing.assert_array_equal(together.distances[exact], truth.distances[exact])
+    answered = 0
     for row, q in enumerate(queries):
         found = pool.query_one(q, 8)
-        assert (found is not None) == exact[row]
         if found is not None:
+            answered += 1
             np.testing.assert_array_equal(found.indices, truth.indices[row : row + 1])
             np.testing.assert_array_equal(found.distances, truth.distances[row : row + 1])
+    assert 0 < answered < len(queries)  # both outcomes happen, so both are checked
 
 
 def schaal_atkeson(x, y):
