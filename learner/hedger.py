@@ -72,6 +72,9 @@ class HedgerParams:
     use_lwa: bool = True  # unsure predictions answered by LWA instead of default_q
     smoothing: bool = True  # region smoothing of the neighbours (algorithm 8 lines 7-8)
     auto_bandwidth: bool = True  # per-leaf LOOCV bandwidth (4.7.2)
+    prefer_confident: bool = False  # True: the greedy search ranks every confident value
+    # above every unsure one (ours; False is algorithm 9 as printed, where an unsure LWA or
+    # default value can win the max over actions whose values HEDGER knows)
     reward_bounds: tuple[float, float] | None = None  # declared (r_min, r_max), else observed
     input_weights: tuple[float, ...] | None = None  # distance weight per input after scaling
     # to [0, 1] (4.5.2); None: all 1
@@ -397,24 +400,27 @@ class Hedger:
         """The action of highest predicted value at one state, and that value."""
         state = _rows(state, len(self.state_low), "state")[0]
         ds = len(self.state_low)
+        answer, answer_one, restore = self._search_objective()
         with self._search.session():  # Brent's single queries stay near each other
-            return greedy_at_scaled_state(
-                self._answer,
+            found = greedy_at_scaled_state(
+                answer,
                 (state - self.state_low) / self.span[:ds],
                 self.action_low,
                 self.action_high,
                 self.span[ds:],
                 self.params.search,
-                answer_one=self._value_one if len(self.tree) else None,
+                answer_one=answer_one if len(self.tree) else None,
             )
+        return found._replace(value=float(restore(np.array([found.value]))[0]))
 
     def greedy_many(self, states: FloatArray) -> BatchGreedy:
         """Greedy actions at many states at once (one-dimensional actions: algorithm 9 with
         every stage batched across the states; otherwise one state at a time)."""
         states = _rows(states, len(self.state_low), "states")
         ds = len(self.state_low)
-        return greedy_at_scaled_states(
-            self._answer,
+        answer, _, restore = self._search_objective()
+        found = greedy_at_scaled_states(
+            answer,
             (states - self.state_low) / self.span[:ds],
             self.action_low,
             self.action_high,
@@ -422,10 +428,34 @@ class Hedger:
             self.params.search,
             one_state=lambda i: self.greedy(states[i]),
         )
+        return found._replace(values=restore(found.values))
 
     def _answer(self, scaled_queries: FloatArray) -> FloatArray:
         """Values at scaled queries; the searches only propose finite in-bound actions."""
         return self._predict_scaled(scaled_queries)[0].values
+
+    def _search_objective(self):
+        """What the greedy search maximises, (batched, single, restore): the values
+        themselves, or with prefer_confident every unsure value lowered by more than the
+        Q-bounds' width, below every confident one. restore() maps found maxima back to
+        values (within rounding of the offset)."""
+        if not self.params.prefer_confident:
+            return self._answer, self._value_one, lambda values: values
+        q_min, q_max = self.q_bounds()
+        offset = (q_max - q_min) + 1.0  # confident values lie in [q_min, q_max]
+
+        def answer(scaled_queries: FloatArray) -> FloatArray:
+            found = self._predict_scaled(scaled_queries)[0]
+            return np.where(found.source == Source.LWR, found.values, found.values - offset)
+
+        def answer_one(query: FloatArray) -> float:
+            one = self._answer_one(query)
+            return one.value if one.source == Source.LWR else one.value - offset
+
+        def restore(values: FloatArray) -> FloatArray:
+            return np.where(values < q_min, values + offset, values)
+
+        return answer, answer_one, restore
 
     # ---- training (algorithm 8) ---------------------------------------------------------
     def update(
@@ -541,6 +571,7 @@ class Hedger:
             meta = json.loads(str(data["meta"]))
             params_dict = meta["params"]
             params_dict["search"] = SearchParams(**params_dict["search"])
+            params_dict.setdefault("prefer_confident", False)  # saved before the switch existed
             for key in ("bandwidth_range", "reward_bounds", "input_weights"):
                 if params_dict[key] is not None:
                     params_dict[key] = tuple(params_dict[key])

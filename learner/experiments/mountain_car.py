@@ -42,9 +42,11 @@ class MountainCarProtocol:
     alpha: float = 0.2
     # Exploration is ours (the dissertation does not state it). 4 seeds x 50 runs: epsilon
     # 0.2 / sigma 0.5 ends at 93.8 % success, 64.9 steps; 0.1 / 0.2 at 83.0 %, 76.6 steps;
-    # less (0.1 / 0.05, or none) erodes the demonstrated policy to 30-80 %.
-    epsilon: float = 0.2  # exploration probability
-    sigma: float = 0.5  # [force units] exploration noise on the greedy action
+    # less (0.1 / 0.05, or none) erodes the demonstrated policy to 30-80 %. With the
+    # "hedger" learner below, seeds 100-101 x 100 runs: 0.2 / 0.5 ends at 81.0 %, 75.4
+    # steps; 0.3 / 1.0 at 86.0 %, 68.7 steps; 0.5 / 1.0 at 84.5 %, 69.2 steps.
+    epsilon: float = 0.3  # exploration probability
+    sigma: float = 1.0  # [force units] exploration noise on the greedy action
 
 
 def make_hedger(env: MountainCarEnv, protocol: MountainCarProtocol, **overrides: Any) -> Hedger:
@@ -181,8 +183,11 @@ LEARNERS: dict[str, dict[str, Any]] = {
     # value very little, and with equal weights the local fits and region smoothing blur it
     # away (30 runs, seed 0: 25 % success with equal weights and a fixed bandwidth, 73 % with
     # equal weights, 91 % with the action weighted 3; weight 2: 69 %, weight 5: 81 %).
-    # k = 15 rather than 10: seed 1 after 30 runs, 99 % against 67 %.
-    "hedger": {"input_weights": (1.0, 1.0, 3.0), "k": 15},
+    # k = 15 rather than 10: seed 1 after 30 runs, 99 % against 67 %. Seeds 100-101 x 100
+    # runs (epsilon 0.2, sigma 0.5): k = 15 ends at 71.5 % success, k = 30 at 86.0 %, k = 50
+    # with prefer_confident at 78.5 %; prefer_confident (unsure LWA values never win the
+    # greedy search) 80.0 % with k = 15; with it the non-default share ends near 99 %.
+    "hedger": {"input_weights": (1.0, 1.0, 3.0), "k": 30, "prefer_confident": True},
     # The ablation (jaql bench ablation, 20 runs) found automatic bandwidth worse here: the
     # same HEDGER with the fixed bandwidth (0.15 in scaled units) instead.
     "hedger-fixed-bandwidth": {"input_weights": (1.0, 1.0, 3.0), "k": 15, "auto_bandwidth": False},
@@ -198,12 +203,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seeds", type=int, default=10, help="independent experiments")
     parser.add_argument("--workers", type=int, default=2, help="processes running seeds")
     parser.add_argument("--plot", metavar="PATH", help="write the learning curves as PNG")
+    defaults = MountainCarProtocol()
+    parser.add_argument(
+        "--epsilon", type=float, default=defaults.epsilon, help="exploration probability"
+    )
+    parser.add_argument(
+        "--sigma", type=float, default=defaults.sigma, help="exploration noise [force units]"
+    )
+
+
+def timed_seed(
+    seed: int, protocol: MountainCarProtocol, learner: str, progress: bool
+) -> tuple[list[dict[str, float]], float]:
+    """run_seed and how many seconds it took (the demonstrations and evaluations included)."""
+    start = time.perf_counter()
+    curve = run_seed(seed, protocol, learner, progress)
+    return curve, time.perf_counter() - start
 
 
 def run(args: argparse.Namespace) -> dict:
     if args.runs < 1 or args.seeds < 1 or args.workers < 1:
         raise ValueError("--runs, --seeds and --workers must be at least 1")
-    protocol = MountainCarProtocol(runs=args.runs)
+    protocol = MountainCarProtocol(runs=args.runs, epsilon=args.epsilon, sigma=args.sigma)
     start = time.perf_counter()
     print(
         f"mountain-car, {args.learner}, {args.seeds} seed(s) x {args.runs} phase-two runs",
@@ -211,9 +232,13 @@ def run(args: argparse.Namespace) -> dict:
     )
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         futures = [
-            pool.submit(run_seed, seed, protocol, args.learner, True) for seed in range(args.seeds)
+            pool.submit(timed_seed, seed, protocol, args.learner, True)
+            for seed in range(args.seeds)
         ]
-        curves = [future.result() for future in futures]
+        results = [future.result() for future in futures]
+    curves = [curve for curve, _ in results]
+    seed_seconds = [seconds for _, seconds in results]
+    print(f"seconds per seed: {', '.join(f'{s:.0f}' for s in seed_seconds)}")
     summary = curve_summary(curves)
     print_curve(summary, "table 7.2 JAQL after 500 runs: reward 0.46, steps 70.87, 95.33 %")
     if args.plot:
@@ -223,6 +248,7 @@ def run(args: argparse.Namespace) -> dict:
         "final": summary[-1],
         "seeds": curves,  # every seed's own curve, for tests between learners
         "seconds": time.perf_counter() - start,
+        "seed_seconds": seed_seconds,
         "config": {"learner": args.learner, "seeds": args.seeds, **asdict(protocol)},
     }
 

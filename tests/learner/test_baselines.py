@@ -1,5 +1,7 @@
 """Section 7.1's baselines (tabular Q, CMAC, LWA) against hand computations and easy targets."""
 
+import argparse
+
 import numpy as np
 import pytest
 
@@ -13,6 +15,7 @@ from learner.baselines import (
 )
 from learner.baselines.base import Baseline
 from learner.baselines.tabular import bucket_of
+from learner.experiments import mountain_car
 from learner.experiments.mountain_car import (
     ActionPenalty,
     MountainCarProtocol,
@@ -335,3 +338,15 @@ def test_action_penalty_rewards_step_wall_and_goal():
     a, b = plain.step(np.array([1.0])), wrapped.step(np.array([1.0]))
     np.testing.assert_array_equal(a[0], b[0])
     assert a[2:] == b[2:]
+
+
+def test_mountain_car_bench_takes_the_exploration_and_times_each_seed():
+    parser = argparse.ArgumentParser()
+    mountain_car.add_arguments(parser)
+    args = parser.parse_args(
+        ["--runs", "1", "--seeds", "1", "--workers", "1", "--epsilon", "0.05", "--sigma", "0.1"]
+    )
+    found = mountain_car.run(args)
+    assert (found["config"]["epsilon"], found["config"]["sigma"]) == (0.05, 0.1)
+    assert len(found["seed_seconds"]) == 1 and 0 < found["seed_seconds"][0] <= found["seconds"]
+    assert [point["runs"] for point in found["curve"]] == [0]  # evaluated before any run

@@ -282,3 +282,55 @@ def test_greedy_search_uses_the_pool(monkeypatch):
     # The samples and midpoints are two batched look-ups; Brent's ten or so single ones come
     # from the pool, which re-centres (one more tree look-up) only now and then.
     assert result.evaluations >= 15 and len(tree_queries) <= 4
+
+
+def known_lower_half(prefer_confident: bool) -> Hedger:
+    """Values known (all -1) only for actions in [0, 0.5]; the default 0 lies above them,
+    as in a task whose rewards are all negative (line-car)."""
+    params = HedgerParams(
+        auto_bandwidth=False,
+        bandwidth=0.3,
+        reward_bounds=(-1.0, 0.0),
+        k=8,
+        use_lwa=False,
+        prefer_confident=prefer_confident,
+    )
+    hedger = Hedger(*UNIT, params)
+    axis = np.linspace(0.0, 1.0, 9)
+    for x, y, a in np.stack(np.meshgrid(axis, axis, axis / 2, indexing="ij"), -1).reshape(-1, 3):
+        hedger.add_point([x, y], [a], -1.0 - 0.2 * (a - 0.3) ** 2)
+    return hedger
+
+
+@pytest.mark.parametrize("batched", [False, True])
+def test_prefer_confident_keeps_unsure_defaults_from_winning_the_greedy_search(batched):
+    state = np.array([0.5, 0.5])
+
+    def greedy(hedger):
+        if batched:
+            found = hedger.greedy_many(state[None])
+            return found.actions[0], found.values[0]
+        found = hedger.greedy(state)
+        return found.action, found.value
+
+    plain_action, plain_value = greedy(known_lower_half(False))
+    assert plain_value == 0.0 and plain_action[0] > 0.5  # the unknown default wins
+    hedger = known_lower_half(True)
+    action, value = greedy(hedger)
+    assert action[0] == pytest.approx(0.3, abs=0.02)  # the best known action
+    prediction = hedger.predict(state[None], action[None])
+    assert prediction.source[0] == Source.LWR
+    assert value == pytest.approx(prediction.values[0], abs=1e-12)
+
+
+def test_prefer_confident_changes_nothing_where_nothing_is_known():
+    state = np.array([0.5, 0.5])
+    answers = []
+    for prefer in (False, True):
+        hedger = Hedger(*UNIT, HedgerParams(reward_bounds=(-1.0, 1.0), prefer_confident=prefer))
+        for point in np.random.default_rng(2).uniform(0, 1, size=(5, 3)):
+            hedger.add_point(point[:2], point[2:], float(point.sum()))  # too few for LWR
+        found = hedger.greedy(state)
+        answers.append((found.action[0], found.value))
+    assert answers[0][0] == answers[1][0]
+    assert answers[1][1] == pytest.approx(answers[0][1], abs=1e-12)
