@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import pickle
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -144,9 +145,17 @@ def demonstrate(env: gym.Env, agent: JaqlAgent, protocol: MountainCarProtocol, s
 
 
 def run_seed(
-    seed: int, protocol: MountainCarProtocol, learner: str = "hedger", progress: bool = False
+    seed: int,
+    protocol: MountainCarProtocol,
+    learner: str = "hedger",
+    progress: bool = False,
+    evaluator: Executor | None = None,
 ) -> list[dict[str, float]]:
-    """One learning experiment; the curve: one evaluation every evaluate_every runs."""
+    """One learning experiment; the curve: one evaluation every evaluate_every runs.
+
+    With an evaluator (a process pool), each evaluation runs there on a snapshot of the value
+    function taken at its point in training, while training goes on: the same curve, with
+    the evaluations on another core."""
     rng = np.random.default_rng(seed)
     env = MountainCarEnv(max_steps=protocol.max_steps)
     env.reset(seed=seed)
@@ -161,20 +170,53 @@ def run_seed(
         JaqlParams(epsilon=protocol.epsilon, sigma=protocol.sigma),
     )
     demonstrate(training_env, agent, protocol, seed)
-    curve = [{"runs": 0, **evaluate(value_function, protocol)}]
+    evaluations = [(0, _evaluation(value_function, protocol, evaluator))]
+    curve: list[dict[str, float]] = []
     for run in range(1, protocol.runs + 1):
         run_learning_episode(training_env, agent, Phase.TWO, protocol.max_steps)
         if run % protocol.evaluate_every == 0:
-            curve.append({"runs": run, **evaluate(value_function, protocol)})
-            if progress:
-                point = curve[-1]
-                print(
-                    f"  seed {seed} run {run:4d}: reward {point['reward']:5.2f} steps "
-                    f"{point['steps']:6.1f} success {point['success']:5.1f}% "
-                    f"non-default {point['non_default']:5.1f}%  ({len(value_function)} points)",
-                    flush=True,
-                )
+            evaluations.append((run, _evaluation(value_function, protocol, evaluator)))
+        _collect(evaluations, curve, seed, progress, wait=run == protocol.runs)
+    _collect(evaluations, curve, seed, progress, wait=True)
     return curve
+
+
+def _evaluation(
+    value_function: ValueFunction, protocol: MountainCarProtocol, evaluator: Executor | None
+) -> Future:
+    """evaluate() now, or on the evaluator with a snapshot taken now (training mutates the
+    value function, and a pool pickles its arguments later, in another thread)."""
+    if evaluator is None:
+        done: Future = Future()
+        done.set_result(evaluate(value_function, protocol))
+        return done
+    return evaluator.submit(evaluate_snapshot, pickle.dumps(value_function), protocol)
+
+
+def evaluate_snapshot(snapshot: bytes, protocol: MountainCarProtocol) -> dict[str, float]:
+    """evaluate() on a value function pickled in this process tree (never read from disk)."""
+    return evaluate(pickle.loads(snapshot), protocol)
+
+
+def _collect(
+    evaluations: list[tuple[int, Future]],
+    curve: list[dict[str, float]],
+    seed: int,
+    progress: bool,
+    wait: bool,
+) -> None:
+    """Move finished evaluations, in order, from evaluations to the curve."""
+    while evaluations and (wait or evaluations[0][1].done()):
+        runs, future = evaluations.pop(0)
+        curve.append({"runs": runs, **future.result()})
+        if progress and runs > 0:
+            point = curve[-1]
+            print(
+                f"  seed {seed} run {runs:4d}: reward {point['reward']:5.2f} steps "
+                f"{point['steps']:6.1f} success {point['success']:5.1f}% "
+                f"non-default {point['non_default']:5.1f}%",
+                flush=True,
+            )
 
 
 LEARNERS: dict[str, dict[str, Any]] = {
@@ -210,32 +252,58 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--sigma", type=float, default=defaults.sigma, help="exploration noise [force units]"
     )
+    parser.add_argument(
+        "--evaluation-workers",
+        type=int,
+        default=0,
+        help="run the seeds one after another here and their evaluations in this many other "
+        "processes (one seed on two cores: --seeds 1 --workers 1 --evaluation-workers 1)",
+    )
 
 
 def timed_seed(
-    seed: int, protocol: MountainCarProtocol, learner: str, progress: bool
+    seed: int,
+    protocol: MountainCarProtocol,
+    learner: str,
+    progress: bool,
+    evaluator: Executor | None = None,
 ) -> tuple[list[dict[str, float]], float]:
     """run_seed and how many seconds it took (the demonstrations and evaluations included)."""
     start = time.perf_counter()
-    curve = run_seed(seed, protocol, learner, progress)
+    curve = run_seed(seed, protocol, learner, progress, evaluator)
     return curve, time.perf_counter() - start
+
+
+def run_all_seeds(
+    args: argparse.Namespace, protocol: MountainCarProtocol
+) -> list[tuple[list[dict[str, float]], float]]:
+    """Every seed's (curve, seconds): seeds in --workers processes, or one after another
+    here with their evaluations in --evaluation-workers processes."""
+    seeds = range(args.seeds)
+    if args.evaluation_workers > 0:
+        with ProcessPoolExecutor(max_workers=args.evaluation_workers) as evaluator:
+            return [timed_seed(seed, protocol, args.learner, True, evaluator) for seed in seeds]
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        futures = [pool.submit(timed_seed, seed, protocol, args.learner, True) for seed in seeds]
+        return [future.result() for future in futures]
 
 
 def run(args: argparse.Namespace) -> dict:
     if args.runs < 1 or args.seeds < 1 or args.workers < 1:
         raise ValueError("--runs, --seeds and --workers must be at least 1")
+    if args.evaluation_workers < 0 or (args.evaluation_workers and args.workers > 1):
+        raise ValueError(
+            f"--evaluation-workers {args.evaluation_workers} with --workers {args.workers}: "
+            "give --evaluation-workers >= 0, and with it --workers 1 (the seeds then run "
+            "one after another in this process)"
+        )
     protocol = MountainCarProtocol(runs=args.runs, epsilon=args.epsilon, sigma=args.sigma)
     start = time.perf_counter()
     print(
         f"mountain-car, {args.learner}, {args.seeds} seed(s) x {args.runs} phase-two runs",
         flush=True,
     )
-    with ProcessPoolExecutor(max_workers=args.workers) as pool:
-        futures = [
-            pool.submit(timed_seed, seed, protocol, args.learner, True)
-            for seed in range(args.seeds)
-        ]
-        results = [future.result() for future in futures]
+    results = run_all_seeds(args, protocol)
     curves = [curve for curve, _ in results]
     seed_seconds = [seconds for _, seconds in results]
     print(f"seconds per seed: {', '.join(f'{s:.0f}' for s in seed_seconds)}")
@@ -249,7 +317,13 @@ def run(args: argparse.Namespace) -> dict:
         "seeds": curves,  # every seed's own curve, for tests between learners
         "seconds": time.perf_counter() - start,
         "seed_seconds": seed_seconds,
-        "config": {"learner": args.learner, "seeds": args.seeds, **asdict(protocol)},
+        "config": {
+            "learner": args.learner,
+            "seeds": args.seeds,
+            "workers": args.workers,
+            "evaluation_workers": args.evaluation_workers,
+            **asdict(protocol),
+        },
     }
 
 

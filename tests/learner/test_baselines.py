@@ -1,6 +1,7 @@
 """Section 7.1's baselines (tabular Q, CMAC, LWA) against hand computations and easy targets."""
 
 import argparse
+from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 import pytest
@@ -350,3 +351,21 @@ def test_mountain_car_bench_takes_the_exploration_and_times_each_seed():
     assert (found["config"]["epsilon"], found["config"]["sigma"]) == (0.05, 0.1)
     assert len(found["seed_seconds"]) == 1 and 0 < found["seed_seconds"][0] <= found["seconds"]
     assert [point["runs"] for point in found["curve"]] == [0]  # evaluated before any run
+
+
+@pytest.mark.parametrize("learner", ["hedger", "lwa"])
+def test_evaluations_in_another_process_give_the_same_curve(learner):
+    protocol = MountainCarProtocol(demonstrations=2, runs=4, evaluate_every=2, max_steps=60)
+    inline = mountain_car.run_seed(3, protocol, learner)
+    with ProcessPoolExecutor(max_workers=1) as evaluator:
+        aside = mountain_car.run_seed(3, protocol, learner, evaluator=evaluator)
+    assert [point["runs"] for point in inline] == [0, 2, 4]
+    assert aside == inline  # each snapshot was taken at its point in training
+
+
+def test_evaluation_workers_need_the_seeds_in_this_process():
+    parser = argparse.ArgumentParser()
+    mountain_car.add_arguments(parser)
+    args = parser.parse_args(["--workers", "2", "--evaluation-workers", "1"])
+    with pytest.raises(ValueError, match="--evaluation-workers 1 with --workers 2"):
+        mountain_car.run(args)
