@@ -11,6 +11,7 @@ choice, the locally weighted average (algorithm 7, 4.7.1).
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from enum import IntEnum
 from pathlib import Path
@@ -138,6 +139,15 @@ class OneAnswer(NamedTuple):
     bandwidth: float
 
 
+class SearchObjective(NamedTuple):
+    """What the greedy search maximises, and the map from its maxima back to Q-values
+    (exact without prefer_confident, within rounding of the offset with it)."""
+
+    batched: Callable[[FloatArray], FloatArray]  # values at scaled queries (m, dims)
+    single: Callable[[FloatArray], float]  # the value at one scaled query (dims,)
+    restore: Callable[[FloatArray], FloatArray]
+
+
 class Update(NamedTuple):
     """One training step of algorithm 8."""
 
@@ -180,6 +190,7 @@ class Hedger:
         self.leaf_bandwidth: dict[int, float] = {}
         self.reward_range = self.params.reward_bounds
         self.insertions_since_bandwidth = 0
+        self.highest_value = -np.inf  # the highest value ever stored
         self.predictions = 0
         self.confident = 0
         self._search = PooledSearch()
@@ -399,63 +410,68 @@ class Hedger:
     def greedy(self, state: FloatArray) -> GreedyAction:
         """The action of highest predicted value at one state, and that value."""
         state = _rows(state, len(self.state_low), "state")[0]
+        objective = self._search_objective()
+        found = self._greedy_searching(state, objective)
+        return found._replace(value=float(objective.restore(np.array([found.value]))[0]))
+
+    def _greedy_searching(self, state: FloatArray, objective: SearchObjective) -> GreedyAction:
+        """Algorithm 9 at one state over the search objective's values (not restored)."""
         ds = len(self.state_low)
-        answer, answer_one, restore = self._search_objective()
         with self._search.session():  # Brent's single queries stay near each other
-            found = greedy_at_scaled_state(
-                answer,
+            return greedy_at_scaled_state(
+                objective.batched,
                 (state - self.state_low) / self.span[:ds],
                 self.action_low,
                 self.action_high,
                 self.span[ds:],
                 self.params.search,
-                answer_one=answer_one if len(self.tree) else None,
+                answer_one=objective.single if len(self.tree) else None,
             )
-        return found._replace(value=float(restore(np.array([found.value]))[0]))
 
     def greedy_many(self, states: FloatArray) -> BatchGreedy:
         """Greedy actions at many states at once (one-dimensional actions: algorithm 9 with
         every stage batched across the states; otherwise one state at a time)."""
         states = _rows(states, len(self.state_low), "states")
         ds = len(self.state_low)
-        answer, _, restore = self._search_objective()
+        objective = self._search_objective()
         found = greedy_at_scaled_states(
-            answer,
+            objective.batched,
             (states - self.state_low) / self.span[:ds],
             self.action_low,
             self.action_high,
             self.span[ds:],
             self.params.search,
-            one_state=lambda i: self.greedy(states[i]),
+            one_state=lambda i: self._greedy_searching(states[i], objective),
         )
-        return found._replace(values=restore(found.values))
+        return found._replace(values=objective.restore(found.values))
 
     def _answer(self, scaled_queries: FloatArray) -> FloatArray:
         """Values at scaled queries; the searches only propose finite in-bound actions."""
         return self._predict_scaled(scaled_queries)[0].values
 
-    def _search_objective(self):
-        """What the greedy search maximises, (batched, single, restore): the values
-        themselves, or with prefer_confident every unsure value lowered by more than the
-        Q-bounds' width, below every confident one. restore() maps found maxima back to
-        values (within rounding of the offset)."""
+    def _search_objective(self) -> SearchObjective:
+        """What the greedy search maximises: the values themselves, or with
+        prefer_confident every unsure value lowered below every confident one."""
         if not self.params.prefer_confident:
-            return self._answer, self._value_one, lambda values: values
+            return SearchObjective(self._answer, self._value_one, lambda values: values)
         q_min, q_max = self.q_bounds()
-        offset = (q_max - q_min) + 1.0  # confident values lie in [q_min, q_max]
+        # Confident values lie in [q_min, q_max]; an unsure one is the default (inside the
+        # bounds) or an average of stored values, none above highest_value: lowered by this
+        # much, every unsure value falls below q_min, which is how restore() knows it.
+        offset = (q_max - q_min) + 1.0 + max(0.0, self.highest_value - q_max)
 
-        def answer(scaled_queries: FloatArray) -> FloatArray:
+        def batched(scaled_queries: FloatArray) -> FloatArray:
             found = self._predict_scaled(scaled_queries)[0]
             return np.where(found.source == Source.LWR, found.values, found.values - offset)
 
-        def answer_one(query: FloatArray) -> float:
+        def single(query: FloatArray) -> float:
             one = self._answer_one(query)
             return one.value if one.source == Source.LWR else one.value - offset
 
         def restore(values: FloatArray) -> FloatArray:
             return np.where(values < q_min, values + offset, values)
 
-        return answer, answer_one, restore
+        return SearchObjective(batched, single, restore)
 
     # ---- training (algorithm 8) ---------------------------------------------------------
     def update(
@@ -499,6 +515,8 @@ class Hedger:
         if index >= len(self.values):
             self.values = np.concatenate([self.values, np.zeros(len(self.values))])
         self.values[index] = value
+        # Smoothing moves values towards new ones, so no stored value ever exceeds this.
+        self.highest_value = max(self.highest_value, value)
         self.insertions_since_bandwidth += 1
         if (
             self.params.auto_bandwidth
@@ -545,6 +563,7 @@ class Hedger:
             "params": {**asdict(self.params), "search": asdict(self.params.search)},
             "reward_range": self.reward_range,
             "insertions_since_bandwidth": self.insertions_since_bandwidth,
+            "highest_value": self.highest_value if len(self.tree) else None,
             "predictions": self.predictions,
             "confident": self.confident,
         }
@@ -589,6 +608,8 @@ class Hedger:
         rr = meta["reward_range"]
         hedger.reward_range = None if rr is None else tuple(rr)
         hedger.insertions_since_bandwidth = meta["insertions_since_bandwidth"]
+        highest = meta.get("highest_value", float(values.max()) if len(values) else None)
+        hedger.highest_value = -np.inf if highest is None else highest
         hedger.predictions, hedger.confident = meta["predictions"], meta["confident"]
         return hedger
 

@@ -334,3 +334,19 @@ def test_prefer_confident_changes_nothing_where_nothing_is_known():
         answers.append((found.action[0], found.value))
     assert answers[0][0] == answers[1][0]
     assert answers[1][1] == pytest.approx(answers[0][1], abs=1e-12)
+
+
+def test_prefer_confident_reports_true_values_even_above_the_q_bounds(tmp_path):
+    # Too few points for LWR, with values far above Q_max: the search still reports the
+    # LWA value itself (the offset that lowers unsure values grows with the highest stored value).
+    hedger = Hedger(*UNIT, HedgerParams(reward_bounds=(-1.0, 0.0), prefer_confident=True))
+    for point in np.random.default_rng(3).uniform(0, 1, size=(5, 3)):
+        hedger.add_point(point[:2], point[2:], 500.0 + point[2])
+    state = np.array([0.5, 0.5])
+    found = hedger.greedy(state)
+    prediction = hedger.predict(state[None], found.action[None])
+    assert prediction.source[0] == Source.LWA and prediction.values[0] > 500
+    assert found.value == pytest.approx(prediction.values[0], abs=1e-9)
+    hedger.save(tmp_path / "q.npz")
+    loaded = Hedger.load(tmp_path / "q.npz")
+    assert loaded.greedy(state) == found
