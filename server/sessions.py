@@ -968,7 +968,8 @@ class Session:
         finally:
             with self.lock:
                 self.job = None
-                self.log.sync()
+                if not self.closed:  # close() cancelled the job and closed the log itself
+                    self.log.sync()
             publish([Event(type="event", kind="job", data=job.model().model_dump())])
 
     def _train_episode(self, job: TrainJob, publish: Callable[[list[Any]], None]) -> None:
@@ -976,6 +977,8 @@ class Session:
         episode = self.episode
         while self.episode == episode and not job.cancel.is_set():
             with self.lock:
+                if self.closed:  # closed between the check above and taking the lock
+                    break
                 action, actor = self.choose(-math.inf)
                 messages = self.advance(action, actor, synchronous=True)
                 if time.monotonic() - last_frame > 0.1 or messages:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import itertools
 import json
+import threading
 import time
 import zipfile
 
@@ -354,6 +355,22 @@ def test_a_training_job_can_be_cancelled_and_blocks_other_changes(client, new_se
     assert ended["state"] == "cancelled" and ended["done"] < 500
     assert client.post(f"/api/sessions/{sid}/start").status_code == 200
     client.post(f"/api/sessions/{sid}/stop")
+
+
+def test_closing_a_session_mid_training_stops_the_job_cleanly(client, new_session, monkeypatch):
+    # The server closes sessions on shutdown; a training thread must not then write to
+    # the closed log (it used to raise in its thread on the final sync).
+    raised = []
+    monkeypatch.setattr(threading, "excepthook", raised.append)
+    sid = new_session("mountain-car")["id"]
+    job = client.post(f"/api/sessions/{sid}/train", json={"runs": 500}).json()
+    session = store_of(client).get(sid)
+    time.sleep(0.3)  # let it train a few steps
+    session.close()
+    thread = next(t for t in threading.enumerate() if t.name == f"train-{job['id'][:6]}")
+    thread.join(timeout=20)
+    assert not thread.is_alive() and raised == []
+    assert session.last_job.state == "cancelled" and session.last_job.error is None
 
 
 def test_train_runs_must_be_positive(client, new_session):
