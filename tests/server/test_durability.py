@@ -81,6 +81,29 @@ def test_a_broken_saved_learner_falls_back_to_the_log(tmp_path):
 
 
 @pytest.mark.slow
+def children_of(parent: int) -> list[int]:
+    """Pids whose parent is parent, from /proc."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue  # it ended while we looked
+            if int(stat.rsplit(")", 1)[1].split()[1]) == parent:
+                found.append(int(entry.name))
+    return found
+
+
+def alive(pid: int) -> bool:
+    """The process exists and is not a zombie waiting to be reaped."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
 def test_sigkill_while_driving_loses_at_most_the_last_second(tmp_path):
     """Kill the real server mid-lesson; the log reads back, the session is listed again
     and its restored learner predicts what a learner replayed from the log predicts."""
@@ -94,11 +117,17 @@ def test_sigkill_while_driving_loses_at_most_the_last_second(tmp_path):
         )["id"]
         _post(url, f"/api/sessions/{sid}/start", {})
         seen = _drive(f"{url.replace('http', 'ws')}/api/sessions/{sid}/ws", seconds=2.5)
+        children = children_of(process.pid)
         os.kill(process.pid, signal.SIGKILL)
         process.wait(timeout=10)
     finally:
         if process.poll() is None:
             process.kill()
+    assert children  # the plot worker, at least
+    deadline = time.monotonic() + 10  # the plot worker looks for its parent every second
+    while any(alive(pid) for pid in children) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not any(alive(pid) for pid in children), "a killed server left processes behind"
     directory = data / "sessions" / sid
     steps = [r for r in read_log(directory / LOG_NAME).records if r["kind"] == "step"]
     # frames report steps already logged; at 80 steps/s one second is 80 steps
