@@ -14,6 +14,9 @@ the independent variable hull, where LWA repeats the neighbours' values and so t
 the confident LWR answers; the robot then leaves the demonstrated region and knows nothing.
 Homing, seed 0, greedy evaluations from the 10 set-ups after 5 and 10 joystick runs: 0 and 0
 of 10 reach the goal with LWA, 10 (117 steps) and 7 (99 steps) with the default value.
+``--learner hedger-confident`` keeps LWA but ranks confident values first in the greedy search
+(``HedgerParams.prefer_confident``). Homing, seeds 0-1, after 5 joystick runs then 5 phase-two
+runs: 6 and 8 of 10 reach the goal, then 0 and 10 (LWA as printed: 0 and 0, then 0 and 0).
 """
 
 from __future__ import annotations
@@ -55,6 +58,7 @@ SEED_STRIDE = 1_000_003  # keeps the generators of different seeds apart
 LEARNERS: dict[str, dict[str, Any]] = {
     "hedger": {},  # every feature on (7.3, 7.4): LWA answers unsure predictions
     "hedger-default": {"use_lwa": False},  # unsure predictions get the default value 0
+    "hedger-confident": {"prefer_confident": True},  # unsure values never win the search
 }
 """HEDGER variants: overrides of HedgerParams."""
 

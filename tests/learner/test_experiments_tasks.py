@@ -84,6 +84,16 @@ def test_joystick_corridor_has_no_fallback_policy():
 
 
 # ---- obstacles (7.4) ------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("learner", "lwa", "confident_first"),
+    [("hedger", True, False), ("hedger-default", False, False), ("hedger-confident", True, True)],
+)
+def test_robot_learner_variants_set_their_switches(learner, lwa, confident_first):
+    protocol = obstacles_protocol(0, learner=learner)
+    hedger = make_hedger(obstacles_setup(0, protocol), protocol)
+    assert (hedger.params.use_lwa, hedger.params.prefer_confident) == (lwa, confident_first)
+
+
 @pytest.mark.parametrize("n_obstacles", [0, 1, 2])
 def test_obstacle_hedger_covers_the_sentinels_and_has_enough_neighbours(n_obstacles):
     protocol = obstacles_protocol(n_obstacles)
