@@ -140,12 +140,18 @@ class OneAnswer(NamedTuple):
 
 
 class SearchObjective(NamedTuple):
-    """What the greedy search maximises, and the map from its maxima back to Q-values
-    (exact without prefer_confident, within rounding of the offset with it)."""
+    """What the greedy search maximises: Q-values, except that with prefer_confident each
+    unsure value is lowered by offset, below q_min, where no confident value lies."""
 
     batched: Callable[[FloatArray], FloatArray]  # values at scaled queries (m, dims)
     single: Callable[[FloatArray], float]  # the value at one scaled query (dims,)
-    restore: Callable[[FloatArray], FloatArray]
+    q_min: float = -np.inf  # maxima below this were lowered...
+    offset: float = 0.0  # ...by this much (exact without prefer_confident, within rounding
+    # of the offset with it)
+
+    def restore(self, values: FloatArray) -> FloatArray:
+        """The Q-values of maxima the search found."""
+        return np.where(values < self.q_min, values + self.offset, values)
 
 
 class Update(NamedTuple):
@@ -412,7 +418,9 @@ class Hedger:
         state = _rows(state, len(self.state_low), "state")[0]
         objective = self._search_objective()
         found = self._greedy_searching(state, objective)
-        return found._replace(value=float(objective.restore(np.array([found.value]))[0]))
+        if found.value < objective.q_min:  # an unsure maximum: give its own value back
+            return found._replace(value=found.value + objective.offset)
+        return found
 
     def _greedy_searching(self, state: FloatArray, objective: SearchObjective) -> GreedyAction:
         """Algorithm 9 at one state over the search objective's values (not restored)."""
@@ -453,11 +461,11 @@ class Hedger:
         """What the greedy search maximises: the values themselves, or with
         prefer_confident every unsure value lowered below every confident one."""
         if not self.params.prefer_confident:
-            return SearchObjective(self._answer, self._value_one, lambda values: values)
+            return SearchObjective(self._answer, self._value_one)
         q_min, q_max = self.q_bounds()
         # Confident values lie in [q_min, q_max]; an unsure one is the default (inside the
         # bounds) or an average of stored values, none above highest_value: lowered by this
-        # much, every unsure value falls below q_min, which is how restore() knows it.
+        # much, every unsure value falls below q_min, which is how restore() tells them.
         offset = (q_max - q_min) + 1.0 + max(0.0, self.highest_value - q_max)
 
         def batched(scaled_queries: FloatArray) -> FloatArray:
@@ -468,10 +476,7 @@ class Hedger:
             one = self._answer_one(query)
             return one.value if one.source == Source.LWR else one.value - offset
 
-        def restore(values: FloatArray) -> FloatArray:
-            return np.where(values < q_min, values + offset, values)
-
-        return SearchObjective(batched, single, restore)
+        return SearchObjective(batched, single, q_min, offset)
 
     # ---- training (algorithm 8) ---------------------------------------------------------
     def update(

@@ -176,7 +176,7 @@ def run_seed(
         run_learning_episode(training_env, agent, Phase.TWO, protocol.max_steps)
         if run % protocol.evaluate_every == 0:
             evaluations.append((run, _evaluation(value_function, protocol, evaluator)))
-        _collect(evaluations, curve, seed, progress, wait=run == protocol.runs)
+        _collect(evaluations, curve, seed, progress, wait=False)
     _collect(evaluations, curve, seed, progress, wait=True)
     return curve
 
