@@ -114,8 +114,15 @@ WORLDS: dict[str, WorldSpec] = {
         build=_mountain_car,
         drivers={"energy pumping": lambda env, rng: EnergyPumpingDriver(rng)},
         fallback=None,
-        defaults={"alpha": 0.2, "gamma": 0.99, "epsilon": 0.2, "sigma": 0.5},
-        hedger={"k": 15, "input_weights": (1.0, 1.0, 3.0), "horizon": 200},
+        # The bench's settings (learner/experiments/mountain_car.py, README "Mountain-car").
+        defaults={
+            "alpha": 0.2,
+            "gamma": 0.99,
+            "epsilon": 0.3,
+            "sigma": 1.0,
+            "prefer_confident": True,
+        },
+        hedger={"k": 30, "input_weights": (1.0, 1.0, 3.0), "horizon": 200},
         evaluation=_grid_starts,
         demonstration_start=lambda _: {"state": list(DEMONSTRATION_START)},
     ),
@@ -205,6 +212,9 @@ SWITCHES = [
     _param("use_lwa", "bool", True, None, None, "LWA answers unsure predictions"),
     _param("smoothing", "bool", True, None, None, "region smoothing (algorithm 8)"),
     _param("auto_bandwidth", "bool", True, None, None, "per-leaf bandwidth by LOOCV (4.7.2)"),
+    _param(
+        "prefer_confident", "bool", False, None, None, "greedy search ranks confident values first"
+    ),
 ]
 
 LEARNERS: dict[str, LearnerInfo] = {
@@ -225,6 +235,7 @@ STUDIO_DEFAULTS = {
     "use_lwa": True,
     "smoothing": True,
     "auto_bandwidth": True,
+    "prefer_confident": False,
     "reverse_cache": True,
     "fallback": True,
     "n_obstacles": 1,
@@ -264,6 +275,7 @@ def build_value_function(world: str, learner: str, env: gym.Env, p: Parameters) 
             use_lwa=p.use_lwa,
             smoothing=p.smoothing,
             auto_bandwidth=p.auto_bandwidth,
+            prefer_confident=p.prefer_confident,
             **extra,
         )
         return Hedger(*bounds, params)

@@ -62,6 +62,7 @@ class Parameters(Strict):
     use_lwa: bool | None = None
     smoothing: bool | None = None
     auto_bandwidth: bool | None = None
+    prefer_confident: bool | None = None
     reverse_cache: bool | None = None
     fallback: bool | None = None
     n_obstacles: Annotated[int, Field(ge=0, le=2)] | None = None

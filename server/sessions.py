@@ -70,6 +70,7 @@ LEARNER_SETTINGS = (
     "use_lwa",
     "smoothing",
     "auto_bandwidth",
+    "prefer_confident",
     "reverse_cache",
     "corridor_length",
     "corridor_width",

@@ -203,13 +203,13 @@ def make_hedger(setup: Setup, protocol: RobotProtocol) -> Hedger:
     """
     space, actions = setup.env.observation_space, setup.env.action_space
     dims = space.shape[0] + actions.shape[0]
+    settings = {"k": max(10, dims + 2), **LEARNERS[protocol.learner]}  # a variant may set k
     params = HedgerParams(
-        k=max(10, dims + 2),
         alpha=protocol.alpha,
         gamma=protocol.gamma,
         reward_bounds=setup.reward_bounds,
         horizon=setup.max_steps,
-        **LEARNERS[protocol.learner],
+        **settings,
     )
     return Hedger(space.low, space.high, actions.low, actions.high, params)
 

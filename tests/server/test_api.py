@@ -41,6 +41,7 @@ def test_catalogue_lists_every_world_and_learner(client):
         "use_lwa",
         "smoothing",
         "auto_bandwidth",
+        "prefer_confident",
         "reverse_cache",
         "fallback",
     }
@@ -48,7 +49,8 @@ def test_catalogue_lists_every_world_and_learner(client):
 
 def test_sessions_take_the_protocol_defaults_and_the_persons_choices(new_session):
     car = new_session("mountain-car")["parameters"]
-    assert (car["epsilon"], car["sigma"], car["gamma"], car["k"]) == (0.2, 0.5, 0.99, 15)
+    figures = ("epsilon", "sigma", "gamma", "k", "prefer_confident")
+    assert tuple(car[name] for name in figures) == (0.3, 1.0, 0.99, 30, True)
     robot = new_session("obstacles", n_obstacles=2, alpha=0.3)["parameters"]
     assert (robot["gamma"], robot["n_obstacles"], robot["alpha"]) == (0.9, 2, 0.3)
 
