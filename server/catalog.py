@@ -161,7 +161,15 @@ WORLDS: dict[str, WorldSpec] = {
         build=_corridor,
         drivers={"example policy": lambda env, rng: ProportionalCorridorController(rng)},
         fallback="example policy",
-        defaults={"alpha": 0.2, "gamma": 0.99, "epsilon": 0.2, "sigma": 0.03},
+        # Confident values first: with LWA as printed the greedy runs leave the demonstrated
+        # region (README, "The robot tasks").
+        defaults={
+            "alpha": 0.2,
+            "gamma": 0.99,
+            "epsilon": 0.2,
+            "sigma": 0.03,
+            "prefer_confident": True,
+        },
         hedger={"k": 10, "reward_bounds": (0.0, 10.0), "horizon": 500},
         evaluation=_indexed_starts(5),
         demonstration_start=lambda _: None,
@@ -188,7 +196,13 @@ WORLDS: dict[str, WorldSpec] = {
         build=_obstacles,
         drivers={"homing": lambda env, rng: HomingDriver(env, rng)},
         fallback=None,
-        defaults={"alpha": 0.2, "gamma": 0.9, "epsilon": 0.2, "sigma": 0.03},
+        defaults={
+            "alpha": 0.2,
+            "gamma": 0.9,
+            "epsilon": 0.2,
+            "sigma": 0.03,
+            "prefer_confident": True,
+        },
         hedger={"reward_bounds": (-1.0, 1.0), "horizon": 600},
         evaluation=_indexed_starts(10),
         demonstration_start=lambda _: None,
