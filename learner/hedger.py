@@ -492,7 +492,9 @@ class Hedger:
             raise ValueError(f"reward must be finite, got {reward}")
         self.observe_reward(float(reward))
         query = self.scale(state, action)
-        with self._search.session():  # s' and s are near: the search's pool serves both
+        # s' and s are near: the search's pool serves both, and its first tree call also
+        # fetches (s, a)'s neighbours, which the pool's centres alone seldom prove exact.
+        with self._search.session(prefetch=query):
             q_next = 0.0 if terminal else self.greedy(next_state).value
             prediction, near = self._predict_scaled(query)
         q_old = float(prediction.values[0])

@@ -91,21 +91,29 @@ class PooledSearch:
     def __init__(self) -> None:
         self.depth = 0  # sessions open; they nest (a learning step's greedy search)
         self.pool: NeighbourPool | None = None
+        self.prefetch: FloatArray | None = None  # queries the session will ask later
 
     @property
     def active(self) -> bool:
         return self.depth > 0
 
     @contextmanager
-    def session(self) -> Iterator[None]:
-        """Pool the queries made inside the block; the store must not change inside it."""
+    def session(self, prefetch: FloatArray | None = None) -> Iterator[None]:
+        """Pool the queries made inside the block; the store must not change inside it.
+
+        ``prefetch``: queries (p, d) the block will ask later (a learning step's own (s, a),
+        asked after the greedy search at s'). The pool's first tree call makes them centres
+        too, so each is answered from the pool at distance 0 instead of re-centring in a tree
+        call of its own."""
         self.depth += 1
+        if prefetch is not None and self.pool is None:
+            self.prefetch = prefetch
         try:
             yield
         finally:
             self.depth -= 1
             if self.depth == 0:
-                self.pool = None
+                self.pool, self.prefetch = None, None
 
     def query(self, tree: KDTree, queries: FloatArray, k: int) -> Neighbours:
         size = POOL_FACTOR * k
@@ -113,7 +121,7 @@ class PooledSearch:
             return tree.query(queries, k)
         if self.pool is None or len(self.pool.centres) == 0:
             self.pool = NeighbourPool(tree, size)
-            return _first(self.pool.add_centres(queries), k)
+            return _first(self._centres_with_prefetch(queries), k)
         if len(queries) == 1:
             return self._one(queries, k)
         # A few queries at a time inside a search (bisection midpoints): one by one.
@@ -121,6 +129,15 @@ class PooledSearch:
         return Neighbours(
             np.vstack([row.indices for row in rows]), np.vstack([row.distances for row in rows])
         )
+
+    def _centres_with_prefetch(self, queries: FloatArray) -> Neighbours:
+        """add_centres for the queries and the session's prefetch in one tree call; returns
+        the queries' answer."""
+        prefetch, self.prefetch = self.prefetch, None
+        if prefetch is None:
+            return self.pool.add_centres(queries)
+        found = self.pool.add_centres(np.vstack([queries, prefetch]))
+        return Neighbours(found.indices[: len(queries)], found.distances[: len(queries)])
 
     def _one(self, query: FloatArray, k: int) -> Neighbours | PooledNeighbours:
         """One query (1, d) from the pool if provably exact, else from the tree (re-centring)."""

@@ -15,8 +15,11 @@ the confident LWR answers; the robot then leaves the demonstrated region and kno
 Homing, seed 0, greedy evaluations from the 10 set-ups after 5 and 10 joystick runs: 0 and 0
 of 10 reach the goal with LWA, 10 (117 steps) and 7 (99 steps) with the default value.
 ``--learner hedger-confident`` keeps LWA but ranks confident values first in the greedy search
-(``HedgerParams.prefer_confident``). Homing, seeds 0-1, after 5 joystick runs then 5 phase-two
-runs: 6 and 8 of 10 reach the goal, then 0 and 10 (LWA as printed: 0 and 0, then 0 and 0).
+(``HedgerParams.prefer_confident``). Five seeds (README, "Line-car and the robot tasks"):
+homing after 5 joystick runs then 5 phase-two runs, 5.4 and 7.8 of 10 reach the goal; the
+joystick corridor after 10 runs, 4.4 of 5 (LWA as printed, seed 0: none). The example-policy
+corridor learns with neither: its actions are nearly a function of the bearing, so the
+neighbours lie on a thin slab and almost every query falls outside the hull.
 """
 
 from __future__ import annotations

@@ -284,6 +284,41 @@ def test_greedy_search_uses_the_pool(monkeypatch):
     assert result.evaluations >= 15 and len(tree_queries) <= 4
 
 
+def test_a_learning_step_fetches_its_own_neighbours_with_the_search(monkeypatch):
+    import learner.hedger as hedger_module
+
+    def surface(p):
+        return np.sin(3 * p[0]) - (p[2] - 0.4 * p[1]) ** 2
+
+    pooled, direct = (filled(FIXED, surface, n_side=9) for _ in range(2))
+    rng = np.random.default_rng(11)
+    steps = [(rng.uniform(0, 1, 2), rng.uniform(0, 1, 1), rng.uniform(0, 1, 2)) for _ in range(30)]
+    tree_rows = []
+    original = hedger_module.KDTree.query
+
+    def counting(self, queries, k, radius=np.inf):
+        tree_rows.append(len(queries))
+        return original(self, queries, k, radius)
+
+    with monkeypatch.context() as patch:
+        patch.setattr(hedger_module.KDTree, "query", counting)
+        state, action, next_state = steps[0]
+        pooled.greedy(next_state)
+        alone = list(tree_rows)
+        tree_rows.clear()
+        pooled.update(state, action, -0.01, next_state, terminal=False)
+        # (s, a) rides in the search's first tree call: one more row, no call of its own.
+        assert tree_rows == [alone[0] + 1, *alone[1:]]
+    with monkeypatch.context() as patch:  # the tree answers everything: the reference
+        patch.setattr(
+            hedger_module.PooledSearch, "query", lambda self, tree, q, k: tree.query(q, k)
+        )
+        direct.update(state, action, -0.01, next_state, terminal=False)
+        answers = [direct.update(s, a, -0.01, s2, terminal=False) for s, a, s2 in steps[1:]]
+    assert answers == [pooled.update(s, a, -0.01, s2, terminal=False) for s, a, s2 in steps[1:]]
+    np.testing.assert_array_equal(pooled.values, direct.values)
+
+
 def known_lower_half(prefer_confident: bool) -> Hedger:
     """Values known (all -1) only for actions in [0, 0.5]; the default 0 lies above them,
     as in a task whose rewards are all negative (line-car)."""
