@@ -220,16 +220,14 @@ def _collect(
 
 
 LEARNERS: dict[str, dict[str, Any]] = {
-    # Every feature on, LWA for unsure predictions (7.1). Distances along the action count
-    # three times (4.5.2's per-dimension weights): one step's action changes mountain-car's
-    # value very little, and with equal weights the local fits and region smoothing blur it
-    # away (30 runs, seed 0: 25 % success with equal weights and a fixed bandwidth, 73 % with
-    # equal weights, 91 % with the action weighted 3; weight 2: 69 %, weight 5: 81 %).
-    # k = 15 rather than 10: seed 1 after 30 runs, 99 % against 67 %. Seeds 100-101 x 100
-    # runs (epsilon 0.2, sigma 0.5): k = 15 ends at 71.5 % success, k = 30 at 86.0 %, k = 50
-    # with prefer_confident at 78.5 %; prefer_confident (unsure LWA values never win the
-    # greedy search) 80.0 % with k = 15; with it the non-default share ends near 99 %.
-    "hedger": {"input_weights": (1.0, 1.0, 3.0), "k": 30, "prefer_confident": True},
+    # Every feature on, LWA for unsure predictions (7.1), k = 30 and prefer_confident (unsure
+    # LWA values never win the greedy search). Seeds 100-101 x 100 runs, epsilon 0.2 and
+    # sigma 0.5: k = 15 ends at 71.5 % success, k = 30 at 86.0 %, k = 50 with
+    # prefer_confident at 78.5 %, prefer_confident with k = 15 at 80.0 %. With k = 30,
+    # prefer_confident and epsilon 0.3 / sigma 1.0, the action's distance weight (4.5.2):
+    # 0.6 ends at 92.5 %, 1 (none) at 94.0 %, 3 at 86.0 % and 6 at 83.0 % (an earlier, weaker
+    # learner had done best with 3, over 30 runs of one seed).
+    "hedger": {"k": 30, "prefer_confident": True},
     # The ablation (jaql bench ablation, 20 runs) found automatic bandwidth worse here: the
     # same HEDGER with the fixed bandwidth (0.15 in scaled units) instead.
     "hedger-fixed-bandwidth": {"input_weights": (1.0, 1.0, 3.0), "k": 15, "auto_bandwidth": False},

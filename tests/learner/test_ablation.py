@@ -64,7 +64,7 @@ def test_every_feature_reaches_its_switch_and_the_rest_is_the_mountain_car_hedge
             params = make_hedger(env, TINY, **combination.hedger_overrides()).params
             assert getattr(params, switch) is on
             assert params.k == LEARNERS["hedger"]["k"]
-            assert params.input_weights == LEARNERS["hedger"]["input_weights"]
+            assert params.input_weights == LEARNERS["hedger"].get("input_weights")
             assert params.bandwidth == HedgerParams().bandwidth  # the fixed one when off
     everything = Combination.from_index(31)
     assert (
