@@ -114,7 +114,8 @@ WORLDS: dict[str, WorldSpec] = {
         build=_mountain_car,
         drivers={"energy pumping": lambda env, rng: EnergyPumpingDriver(rng)},
         fallback=None,
-        # The bench's settings (learner/experiments/mountain_car.py, README "Mountain-car").
+        # The bench's settings (learner/experiments/mountain_car.py; README, "Mountain-car
+        # with JAQL").
         defaults={
             "alpha": 0.2,
             "gamma": 0.99,
@@ -162,7 +163,7 @@ WORLDS: dict[str, WorldSpec] = {
         drivers={"example policy": lambda env, rng: ProportionalCorridorController(rng)},
         fallback="example policy",
         # Confident values first: with LWA as printed the greedy runs leave the demonstrated
-        # region (README, "The robot tasks").
+        # region (README, "Line-car and the robot tasks").
         defaults={
             "alpha": 0.2,
             "gamma": 0.99,
@@ -260,6 +261,16 @@ STUDIO_DEFAULTS = {
     "human_rewards_only": False,
     "seed": 0,
 }
+
+
+ADDED_PARAMETERS = {"prefer_confident": False}
+"""Parameters newer than some saved sessions, with the value those sessions ran with."""
+
+
+def saved_parameters(stored: dict[str, Any]) -> Parameters:
+    """A saved session's parameters (a log's header or change record, a saved learner's
+    meta): any added since it was written take the value the session ran with."""
+    return Parameters(**{**ADDED_PARAMETERS, **stored})
 
 
 def resolve_parameters(world: str, learner: str, given: Parameters | None) -> Parameters:

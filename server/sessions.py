@@ -31,6 +31,7 @@ from server.catalog import (
     build_value_function,
     learner_bytes,
     learner_from_bytes,
+    saved_parameters,
     stick_action,
 )
 from server.drawing import place_of, scene_of, sight_of
@@ -167,7 +168,7 @@ class Session:
         self.learner: str = header["learner"]
         self.created: float = header.get("created", time.time())
         self.spec: WorldSpec = WORLDS[self.world]
-        self.parameters = Parameters(**header["parameters"])
+        self.parameters = saved_parameters(header["parameters"])
         self.lock = threading.RLock()
         self.rng = np.random.default_rng(self.parameters.seed)
         self.command = Command()
@@ -375,7 +376,7 @@ class Session:
             return 0
         try:
             meta = json.loads(path.read_text())
-            saved = Parameters(**meta["parameters"])
+            saved = saved_parameters(meta["parameters"])
             count = int(meta["records"])
             if not self._state_fits(saved, count, records):
                 return 0

@@ -156,7 +156,7 @@ def _checked_header(bundle: Bundle) -> dict[str, Any]:
     if header["world"] not in catalog.WORLDS or header["learner"] not in catalog.LEARNERS:
         raise BundleError(f"unknown world {header['world']!r} or learner {header['learner']!r}")
     try:
-        Parameters(**header["parameters"])
+        catalog.saved_parameters(header["parameters"])
     except (TypeError, ValueError) as error:
         raise BundleError(f"the log's parameters are not valid: {error}") from error
     return header

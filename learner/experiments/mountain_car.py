@@ -228,8 +228,9 @@ LEARNERS: dict[str, dict[str, Any]] = {
     # 0.6 ends at 92.5 %, 1 (none) at 94.0 %, 3 at 86.0 % and 6 at 83.0 % (an earlier, weaker
     # learner had done best with 3, over 30 runs of one seed).
     "hedger": {"k": 30, "prefer_confident": True},
-    # The ablation (jaql bench ablation, 20 runs) found automatic bandwidth worse here: the
-    # same HEDGER with the fixed bandwidth (0.15 in scaled units) instead.
+    # The ablation (jaql bench ablation, 20 runs) found automatic bandwidth worse here: an
+    # earlier stop's HEDGER (k = 15, the action weighted 3) with the fixed bandwidth (0.15 in
+    # scaled units) instead; the README gives its figures.
     "hedger-fixed-bandwidth": {"input_weights": (1.0, 1.0, 3.0), "k": 15, "auto_bandwidth": False},
 }
 """HEDGER variants: overrides of HedgerParams."""

@@ -490,6 +490,21 @@ def test_restarting_the_server_restores_every_session_exactly(tmp_path):
     assert np.array_equal(expected, restored)
 
 
+def test_a_session_saved_before_a_parameter_existed_keeps_the_behaviour_it_had(tmp_path):
+    with make_client(tmp_path) as first:
+        sid = first.post("/api/sessions", json={"world": "corridor"}).json()["id"]
+        assert first.get(f"/api/sessions/{sid}").json()["parameters"]["prefer_confident"]
+    log_path = tmp_path / "sessions" / sid / "log.jsonl"
+    lines = log_path.read_text().splitlines()
+    header = json.loads(lines[0])
+    del header["parameters"]["prefer_confident"]  # as a session saved by an older studio
+    log_path.write_text("\n".join([json.dumps(header), *lines[1:]]) + "\n")
+    with make_client(tmp_path) as second:
+        again = second.get(f"/api/sessions/{sid}").json()
+        assert again["parameters"]["prefer_confident"] is False
+        assert store_of(second).get(sid).value_function.params.prefer_confident is False
+
+
 # ---- download and import ----------------------------------------------------------------
 def test_download_holds_log_manifest_table_and_learner(client, trained):
     client.post(f"/api/sessions/{trained}/evaluate")
