@@ -123,7 +123,7 @@ WORLDS: dict[str, WorldSpec] = {
             "sigma": 1.0,
             "prefer_confident": True,
         },
-        hedger={"k": 30, "horizon": 200},
+        hedger={"k": 30, "input_weights": (1.0, 1.0, 3.0), "horizon": 200},
         evaluation=_grid_starts,
         demonstration_start=lambda _: {"state": list(DEMONSTRATION_START)},
     ),

@@ -223,11 +223,12 @@ LEARNERS: dict[str, dict[str, Any]] = {
     # Every feature on, LWA for unsure predictions (7.1), k = 30 and prefer_confident (unsure
     # LWA values never win the greedy search). Seeds 100-101 x 100 runs, epsilon 0.2 and
     # sigma 0.5: k = 15 ends at 71.5 % success, k = 30 at 86.0 %, k = 50 with
-    # prefer_confident at 78.5 %, prefer_confident with k = 15 at 80.0 %. With k = 30,
-    # prefer_confident and epsilon 0.3 / sigma 1.0, the action's distance weight (4.5.2):
-    # 0.6 ends at 92.5 %, 1 (none) at 94.0 %, 3 at 86.0 % and 6 at 83.0 % (an earlier, weaker
-    # learner had done best with 3, over 30 runs of one seed).
-    "hedger": {"k": 30, "prefer_confident": True},
+    # prefer_confident at 78.5 %, prefer_confident with k = 15 at 80.0 %. Distances along the
+    # action count three times (4.5.2's per-dimension weights). On seeds 100-101 x 100 runs
+    # no weight looked better (94.0 % against 86.0 %), but on seeds 0-5 it was not: 85.2 %
+    # against 87.2 % at run 100, and at run 500 (seeds 0-3) 54 % against 69 %, two of the
+    # four seeds collapsing to 30-32 %. Two seeds are too few to choose by.
+    "hedger": {"input_weights": (1.0, 1.0, 3.0), "k": 30, "prefer_confident": True},
     # The ablation (jaql bench ablation, 20 runs) found automatic bandwidth worse here: an
     # earlier stop's HEDGER (k = 15, the action weighted 3) with the fixed bandwidth (0.15 in
     # scaled units) instead; the README gives its figures.
