@@ -73,7 +73,7 @@ OBSTACLES_REFERENCE = {
     0: "all 10 evaluations reach the goal after 5 phase-one runs; at the 'optimum' after 5 "
     "phase-two runs (7.4.1)",
     1: "first successes (2 of 10) after 15 phase-one runs, rising in phase two (7.4.3)",
-    2: "not run in the dissertation",
+    2: "tried, never found the goal despite extended training (8.2)",
 }
 
 
