@@ -153,6 +153,10 @@ class SearchObjective(NamedTuple):
         """The Q-values of maxima the search found."""
         return np.where(values < self.q_min, values + self.offset, values)
 
+    def restore_one(self, value: float) -> float:
+        """restore() for one maximum, in Python floats (a greedy search is on the step)."""
+        return value + self.offset if value < self.q_min else value
+
 
 class Update(NamedTuple):
     """One training step of algorithm 8."""
@@ -418,9 +422,7 @@ class Hedger:
         state = _rows(state, len(self.state_low), "state")[0]
         objective = self._search_objective()
         found = self._greedy_searching(state, objective)
-        if found.value < objective.q_min:  # an unsure maximum: give its own value back
-            return found._replace(value=found.value + objective.offset)
-        return found
+        return found._replace(value=objective.restore_one(found.value))
 
     def _greedy_searching(self, state: FloatArray, objective: SearchObjective) -> GreedyAction:
         """Algorithm 9 at one state over the search objective's values (not restored)."""

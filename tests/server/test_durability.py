@@ -80,7 +80,6 @@ def test_a_broken_saved_learner_falls_back_to_the_log(tmp_path):
     assert np.array_equal(predictions(Session.restore(directory)), expected)
 
 
-@pytest.mark.slow
 def children_of(parent: int) -> list[int]:
     """Pids whose parent is parent, from /proc."""
     found = []
@@ -104,6 +103,7 @@ def alive(pid: int) -> bool:
     return state != "Z"
 
 
+@pytest.mark.slow
 def test_sigkill_while_driving_loses_at_most_the_last_second(tmp_path):
     """Kill the real server mid-lesson; the log reads back, the session is listed again
     and its restored learner predicts what a learner replayed from the log predicts."""
