@@ -20,6 +20,7 @@ from learner.baselines import (
     TabularParams,
     TabularQ,
 )
+from learner.experiments.mountain_car import LEARNERS as MOUNTAIN_CAR_LEARNERS
 from learner.hedger import Hedger, HedgerParams
 from learner.jaql import ValueFunction
 from server.schemas import LearnerInfo, ParameterInfo, Parameters, WorldInfo
@@ -123,7 +124,11 @@ WORLDS: dict[str, WorldSpec] = {
             "sigma": 1.0,
             "prefer_confident": True,
         },
-        hedger={"k": 30, "input_weights": (1.0, 1.0, 3.0), "horizon": 200},
+        hedger={
+            "k": MOUNTAIN_CAR_LEARNERS["hedger"]["k"],
+            "input_weights": MOUNTAIN_CAR_LEARNERS["hedger"]["input_weights"],
+            "horizon": 200,
+        },
         evaluation=_grid_starts,
         demonstration_start=lambda _: {"state": list(DEMONSTRATION_START)},
     ),
