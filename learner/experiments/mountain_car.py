@@ -230,7 +230,7 @@ LEARNERS: dict[str, dict[str, Any]] = {
     # four seeds collapsing to 30-32 %. Two seeds are too few to choose by. Velocity
     # weighted 2 (seeds 100-103 x 100 runs): 96.5 % success and 57.6 steps, against 86.0 %
     # and 68.7 steps on seeds 100-101 unweighted; weighted 3: 91.0 %, one seed falling to
-    # 70 % at run 100; weighted 2, seeds 100-101 x 300 runs: 91.5-94.0 % from run 60 on.
+    # 70 % at run 100; weighted 2, seeds 100-101 x 300 runs: 91.5-95.0 % from run 60 on.
     # Greedy runs that fail sit in the valley pushing against the slope: narrower
     # neighbourhoods along v keep the cars moving left apart from those moving right.
     "hedger": {"input_weights": (1.0, 2.0, 3.0), "k": 30, "prefer_confident": True},
