@@ -11,6 +11,8 @@ choice, the locally weighted average (algorithm 7, 4.7.1).
 from __future__ import annotations
 
 import json
+import math
+import numbers
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from enum import IntEnum
@@ -106,6 +108,13 @@ class HedgerParams:
         for ok, message in checks:
             if not ok:
                 raise ValueError(message)
+        if self.input_weights is not None and not all(
+            isinstance(w, numbers.Real) and math.isfinite(w) and w > 0 for w in self.input_weights
+        ):
+            raise ValueError(
+                f"input_weights must be finite numbers > 0, got {self.input_weights}; "
+                "pass None for all 1"
+            )
         if self.reward_bounds is not None and not self.reward_bounds[0] <= self.reward_bounds[1]:
             raise ValueError(f"reward_bounds must be (r_min, r_max), got {self.reward_bounds}")
 

@@ -278,6 +278,43 @@ def saved_parameters(stored: dict[str, Any]) -> Parameters:
     return Parameters(**{**ADDED_PARAMETERS, **stored})
 
 
+UNRECORDED_HEDGER: dict[str, dict[str, Any]] = {"mountain-car": {"input_weights": [1.0, 1.0, 3.0]}}
+"""HEDGER settings a world's sessions ran with before their log header recorded them, where
+they differ from the world's settings now (mountain-car's velocity weight came later)."""
+
+
+def hedger_settings(world: str) -> dict[str, Any]:
+    """A new session's HEDGER settings beyond its parameters, as its log header records them
+    (JSON: tuples become lists)."""
+    return {
+        key: list(value) if isinstance(value, tuple) else value
+        for key, value in WORLDS[world].hedger.items()
+        if key != "k"  # k is a parameter
+    }
+
+
+def saved_hedger_settings(world: str, header: dict[str, Any]) -> dict[str, Any]:
+    """A saved session's HEDGER settings: its header's, or for a header written before they
+    were recorded, the ones its world's sessions ran with then."""
+    if "hedger" in header:
+        return dict(header["hedger"])
+    return {**hedger_settings(world), **UNRECORDED_HEDGER.get(world, {})}
+
+
+def check_hedger_settings(settings: Any) -> None:
+    """ValueError unless settings can be a saved session's HEDGER settings (an imported
+    bundle's header is not trusted)."""
+    allowed = {"input_weights", "horizon", "reward_bounds"}
+    if not isinstance(settings, dict) or not set(settings) <= allowed:
+        raise ValueError(
+            f"HEDGER settings must be a mapping with keys among {sorted(allowed)}, got {settings!r}"
+        )
+    try:
+        HedgerParams(**{k: tuple(v) if isinstance(v, list) else v for k, v in settings.items()})
+    except TypeError as error:
+        raise ValueError(f"HEDGER settings {settings!r} are not valid: {error}") from error
+
+
 def resolve_parameters(world: str, learner: str, given: Parameters | None) -> Parameters:
     """Every parameter set: the person's choice, else the protocol's, else the studio's."""
     spec = WORLDS[world]
@@ -288,12 +325,20 @@ def resolve_parameters(world: str, learner: str, given: Parameters | None) -> Pa
     return Parameters(**merged)
 
 
-def build_value_function(world: str, learner: str, env: gym.Env, p: Parameters) -> ValueFunction:
-    """The learner over the world's observation and action boxes."""
+def build_value_function(
+    world: str,
+    learner: str,
+    env: gym.Env,
+    p: Parameters,
+    hedger: dict[str, Any] | None = None,
+) -> ValueFunction:
+    """The learner over the world's observation and action boxes; HEDGER takes the given
+    settings beyond the parameters (a session's recorded ones), else the world's now."""
     box, actions = env.observation_space, env.action_space
     bounds = (box.low, box.high, actions.low, actions.high)
     if learner == "hedger":
-        extra = {k: v for k, v in WORLDS[world].hedger.items() if k != "k"}
+        recorded = hedger_settings(world) if hedger is None else hedger
+        extra = {k: tuple(v) if isinstance(v, list) else v for k, v in recorded.items()}
         if "input_weights" in extra and len(extra["input_weights"]) != box.shape[0] + 1:
             del extra["input_weights"]
         params = HedgerParams(

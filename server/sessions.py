@@ -29,8 +29,10 @@ from server.catalog import (
     WORLDS,
     WorldSpec,
     build_value_function,
+    hedger_settings,
     learner_bytes,
     learner_from_bytes,
+    saved_hedger_settings,
     saved_parameters,
     stick_action,
 )
@@ -169,6 +171,7 @@ class Session:
         self.created: float = header.get("created", time.time())
         self.spec: WorldSpec = WORLDS[self.world]
         self.parameters = saved_parameters(header["parameters"])
+        self.hedger = saved_hedger_settings(self.world, header)  # HEDGER beyond parameters
         self.lock = threading.RLock()
         self.rng = np.random.default_rng(self.parameters.seed)
         self.command = Command()
@@ -224,6 +227,7 @@ class Session:
             "name": name or f"{world} with {learner}",
             "created": time.time(),
             "parameters": parameters.model_dump(),
+            "hedger": hedger_settings(world),  # so a replay rebuilds the HEDGER it ran with
         }
         SessionLog(directory / LOG_NAME).append(header)
         return cls.restore(directory)
@@ -253,7 +257,7 @@ class Session:
     # ---- the learner, rebuilt from the log -------------------------------------------------
     def _rebuild_learner(self) -> None:
         self.value_function: ValueFunction = build_value_function(
-            self.world, self.learner, self.env, self.parameters
+            self.world, self.learner, self.env, self.parameters, self.hedger
         )
         p = self.parameters
         fallback = self.spec.fallback

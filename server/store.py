@@ -159,6 +159,11 @@ def _checked_header(bundle: Bundle) -> dict[str, Any]:
         catalog.saved_parameters(header["parameters"])
     except (TypeError, ValueError) as error:
         raise BundleError(f"the log's parameters are not valid: {error}") from error
+    if "hedger" in header:
+        try:
+            catalog.check_hedger_settings(header["hedger"])
+        except ValueError as error:
+            raise BundleError(f"the log's HEDGER settings are not valid: {error}") from error
     return header
 
 

@@ -228,14 +228,15 @@ LEARNERS: dict[str, dict[str, Any]] = {
     # no weight looked better (94.0 % against 86.0 %), but on seeds 0-5 it was not: 85.2 %
     # against 87.2 % at run 100, and at run 500 (seeds 0-3) 54 % against 69 %, two of the
     # four seeds collapsing to 30-32 %. Two seeds are too few to choose by. Velocity
-    # weighted 2 (seeds 100-103 x 100 runs): 96.5 % success and 57.6 steps, against 86.0 %
-    # and 68.7 steps on seeds 100-101 unweighted; weighted 3: 91.0 %, one seed falling to
+    # weighted 2 (seeds 100-103 x 100 runs): 96.5 % success and 56.6 steps, against 86.0 %
+    # and 68.7 steps on seeds 100-101 unweighted; weighted 3: 91.3 %, one seed falling to
     # 70 % at run 100; weighted 2, seeds 100-101 x 300 runs: 91.5-95.0 % from run 60 on.
     # Greedy runs that fail sit in the valley pushing against the slope: narrower
     # neighbourhoods along v keep the cars moving left apart from those moving right.
     "hedger": {"input_weights": (1.0, 2.0, 3.0), "k": 30, "prefer_confident": True},
-    # The ablation (jaql bench ablation, 20 runs) found automatic bandwidth worse here: an
-    # earlier stop's HEDGER (k = 15, the action weighted 3) with the fixed bandwidth (0.15 in
+    # An earlier stop's ablation (jaql bench ablation, 20 runs, then k = 15) found automatic
+    # bandwidth worse; rerun on the learner above it finds no difference. This variant keeps
+    # that stop's HEDGER (k = 15, the action weighted 3) with the fixed bandwidth (0.15 in
     # scaled units) instead; the README gives its figures.
     "hedger-fixed-bandwidth": {"input_weights": (1.0, 1.0, 3.0), "k": 15, "auto_bandwidth": False},
 }

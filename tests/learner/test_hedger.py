@@ -177,6 +177,9 @@ def test_bad_parameters_raise():
         HedgerParams(kappa=1.5)
     with pytest.raises(ValueError, match="k = 3"):
         Hedger(*UNIT, HedgerParams(k=3))
+    for weights in [(1.0, 0.0, 1.0), (1.0, -2.0, 1.0), (1.0, float("inf"), 1.0), ("2", 1, 1)]:
+        with pytest.raises(ValueError, match="input_weights must be finite numbers > 0"):
+            HedgerParams(input_weights=weights)
 
 
 def test_few_query_path_agrees_with_the_batched_code():

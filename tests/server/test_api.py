@@ -12,8 +12,10 @@ import zipfile
 import numpy as np
 import pytest
 
+from learner.experiments.mountain_car import LEARNERS as MOUNTAIN_CAR_LEARNERS
 from learner.experiments.runner import evaluate_greedy
-from server.catalog import WORLDS, build_value_function, resolve_parameters
+from server.catalog import UNRECORDED_HEDGER, WORLDS, build_value_function, resolve_parameters
+from server.sessions import STATE_META
 from sim.mountain_car import MountainCarParams, step_dynamics
 from tests.server.conftest import make_client, receive_until, wait_job
 
@@ -505,6 +507,28 @@ def test_a_session_saved_before_a_parameter_existed_keeps_the_behaviour_it_had(t
         assert store_of(second).get(sid).value_function.params.prefer_confident is False
 
 
+def test_a_session_saved_before_its_header_recorded_hedger_keeps_the_weights_it_ran_with(
+    tmp_path,
+):
+    with make_client(tmp_path) as first:
+        sid = first.post("/api/sessions", json={"world": "mountain-car"}).json()["id"]
+        params = store_of(first).get(sid).value_function.params
+        assert params.input_weights == MOUNTAIN_CAR_LEARNERS["hedger"]["input_weights"]
+    log_path = tmp_path / "sessions" / sid / "log.jsonl"
+    lines = log_path.read_text().splitlines()
+    header = json.loads(lines[0])
+    assert header["hedger"]["input_weights"] == list(params.input_weights)
+    del header["hedger"]  # as a session saved by an older studio
+    log_path.write_text("\n".join([json.dumps(header), *lines[1:]]) + "\n")
+    for saved in [*log_path.parent.glob("learner-*.npz"), log_path.parent / STATE_META]:
+        saved.unlink(missing_ok=True)  # so the learner is rebuilt from the log, not loaded
+    with make_client(tmp_path) as second:
+        restored = store_of(second).get(sid).value_function.params
+        assert restored.input_weights == tuple(UNRECORDED_HEDGER["mountain-car"]["input_weights"])
+        assert restored.input_weights != params.input_weights
+        assert restored.horizon == params.horizon  # what did not change stays the world's
+
+
 # ---- download and import ----------------------------------------------------------------
 def test_download_holds_log_manifest_table_and_learner(client, trained):
     client.post(f"/api/sessions/{trained}/evaluate")
@@ -548,6 +572,30 @@ def test_hostile_imports_are_refused_and_leave_nothing(client, tmp_path):
         client.post("/api/sessions/import?mode=steal", content=b"", headers=headers).status_code
         == 422
     )
+
+
+@pytest.mark.parametrize(
+    "hedger", [{"evil": 1}, {"input_weights": [0.0, 1.0, 1.0]}, {"horizon": -3}, [1, 2]]
+)
+def test_an_import_with_bad_hedger_settings_is_refused_and_leaves_nothing(client, trained, hedger):
+    data = client.get(f"/api/sessions/{trained}/log").content
+    with zipfile.ZipFile(io.BytesIO(data)) as archive:
+        members = {name: archive.read(name) for name in archive.namelist()}
+    lines = members["log.jsonl"].decode().splitlines()
+    header = {**json.loads(lines[0]), "hedger": hedger}
+    members["log.jsonl"] = ("\n".join([json.dumps(header), *lines[1:]]) + "\n").encode()
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w") as archive:
+        for name, content in members.items():
+            archive.writestr(name, content)
+    before = set(store_of(client).root.iterdir())
+    answer = client.post(
+        "/api/sessions/import?mode=restore",
+        content=buffer.getvalue(),
+        headers={"content-type": "application/zip"},
+    )
+    assert answer.status_code == 422 and "HEDGER settings" in answer.json()["detail"]
+    assert set(store_of(client).root.iterdir()) == before
 
 
 def test_oversized_bodies_get_413(tmp_path):
