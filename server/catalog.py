@@ -301,6 +301,11 @@ def saved_hedger_settings(world: str, header: dict[str, Any]) -> dict[str, Any]:
     return {**hedger_settings(world), **UNRECORDED_HEDGER.get(world, {})}
 
 
+def hedger_arguments(settings: dict[str, Any]) -> dict[str, Any]:
+    """Recorded HEDGER settings as HedgerParams arguments (JSON lists back to tuples)."""
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in settings.items()}
+
+
 def check_hedger_settings(settings: Any) -> None:
     """ValueError unless settings can be a saved session's HEDGER settings (an imported
     bundle's header is not trusted)."""
@@ -310,7 +315,7 @@ def check_hedger_settings(settings: Any) -> None:
             f"HEDGER settings must be a mapping with keys among {sorted(allowed)}, got {settings!r}"
         )
     try:
-        HedgerParams(**{k: tuple(v) if isinstance(v, list) else v for k, v in settings.items()})
+        HedgerParams(**hedger_arguments(settings))
     except TypeError as error:
         raise ValueError(f"HEDGER settings {settings!r} are not valid: {error}") from error
 
@@ -337,8 +342,7 @@ def build_value_function(
     box, actions = env.observation_space, env.action_space
     bounds = (box.low, box.high, actions.low, actions.high)
     if learner == "hedger":
-        recorded = hedger_settings(world) if hedger is None else hedger
-        extra = {k: tuple(v) if isinstance(v, list) else v for k, v in recorded.items()}
+        extra = hedger_arguments(hedger_settings(world) if hedger is None else hedger)
         if "input_weights" in extra and len(extra["input_weights"]) != box.shape[0] + 1:
             del extra["input_weights"]
         params = HedgerParams(
