@@ -249,6 +249,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--learner", choices=sorted(ALL_LEARNERS), default="hedger")
     parser.add_argument("--runs", type=int, default=500, help="phase-two training runs")
     parser.add_argument("--seeds", type=int, default=10, help="independent experiments")
+    parser.add_argument(
+        "--first-seed",
+        type=int,
+        default=0,
+        help="seed of the first experiment; the rest follow it (--first-seed 8 --seeds 1 "
+        "repeats seed 8 of the default run alone)",
+    )
     parser.add_argument("--workers", type=int, default=2, help="processes running seeds")
     parser.add_argument("--plot", metavar="PATH", help="write the learning curves as PNG")
     defaults = MountainCarProtocol()
@@ -285,7 +292,7 @@ def run_all_seeds(
 ) -> list[tuple[list[dict[str, float]], float]]:
     """Every seed's (curve, seconds): seeds in --workers processes, or one after another
     here with their evaluations in --evaluation-workers processes."""
-    seeds = range(args.seeds)
+    seeds = range(args.first_seed, args.first_seed + args.seeds)
     if args.evaluation_workers > 0:
         with ProcessPoolExecutor(max_workers=args.evaluation_workers) as evaluator:
             return [timed_seed(seed, protocol, args.learner, True, evaluator) for seed in seeds]
@@ -297,6 +304,8 @@ def run_all_seeds(
 def run(args: argparse.Namespace) -> dict:
     if args.runs < 1 or args.seeds < 1 or args.workers < 1:
         raise ValueError("--runs, --seeds and --workers must be at least 1")
+    if args.first_seed < 0:
+        raise ValueError(f"--first-seed must be >= 0, got {args.first_seed}")
     if args.evaluation_workers < 0 or (args.evaluation_workers and args.workers > 1):
         raise ValueError(
             f"--evaluation-workers {args.evaluation_workers} with --workers {args.workers}: "
@@ -326,6 +335,7 @@ def run(args: argparse.Namespace) -> dict:
         "config": {
             "learner": args.learner,
             "seeds": args.seeds,
+            "first_seed": args.first_seed,
             "workers": args.workers,
             "evaluation_workers": args.evaluation_workers,
             **asdict(protocol),

@@ -363,6 +363,19 @@ def test_evaluations_in_another_process_give_the_same_curve(learner):
     assert aside == inline  # each snapshot was taken at its point in training
 
 
+def test_mountain_car_bench_can_start_at_a_later_seed():
+    parser = argparse.ArgumentParser()
+    mountain_car.add_arguments(parser)
+    args = parser.parse_args(["--runs", "1", "--seeds", "1", "--workers", "1", "--first-seed", "3"])
+    found = mountain_car.run(args)
+    assert found["config"]["first_seed"] == 3
+    protocol = MountainCarProtocol(runs=1)
+    assert found["seeds"] == [mountain_car.run_seed(3, protocol)]
+    assert found["seeds"] != [mountain_car.run_seed(0, protocol)]
+    with pytest.raises(ValueError, match="--first-seed must be >= 0, got -1"):
+        mountain_car.run(parser.parse_args(["--first-seed", "-1"]))
+
+
 def test_evaluation_workers_need_the_seeds_in_this_process():
     parser = argparse.ArgumentParser()
     mountain_car.add_arguments(parser)
