@@ -21,6 +21,7 @@ from learner.baselines import (
     TabularQ,
 )
 from learner.experiments.mountain_car import LEARNERS as MOUNTAIN_CAR_LEARNERS
+from learner.experiments.mountain_car import MountainCarProtocol
 from learner.hedger import Hedger, HedgerParams
 from learner.jaql import ValueFunction
 from server.schemas import LearnerInfo, ParameterInfo, Parameters, WorldInfo
@@ -99,6 +100,9 @@ CORRIDOR_SIZE = [
     _param("corridor_width", "float", 2.0, 1.0, 10.0, "corridor width [m]"),
 ]
 
+_MOUNTAIN_CAR_PROTOCOL = MountainCarProtocol()
+_MOUNTAIN_CAR_HEDGER = MOUNTAIN_CAR_LEARNERS["hedger"]
+
 WORLDS: dict[str, WorldSpec] = {
     "mountain-car": WorldSpec(
         info=WorldInfo(
@@ -116,18 +120,18 @@ WORLDS: dict[str, WorldSpec] = {
         drivers={"energy pumping": lambda env, rng: EnergyPumpingDriver(rng)},
         fallback=None,
         # The bench's settings (learner/experiments/mountain_car.py; README, "Mountain-car
-        # with JAQL").
+        # with JAQL"), read from there so the two cannot drift apart.
         defaults={
-            "alpha": 0.2,
-            "gamma": 0.99,
-            "epsilon": 0.3,
-            "sigma": 1.0,
-            "prefer_confident": True,
+            "alpha": _MOUNTAIN_CAR_PROTOCOL.alpha,
+            "gamma": _MOUNTAIN_CAR_PROTOCOL.gamma,
+            "epsilon": _MOUNTAIN_CAR_PROTOCOL.epsilon,
+            "sigma": _MOUNTAIN_CAR_PROTOCOL.sigma,
+            "prefer_confident": _MOUNTAIN_CAR_HEDGER["prefer_confident"],
         },
         hedger={
-            "k": MOUNTAIN_CAR_LEARNERS["hedger"]["k"],
-            "input_weights": MOUNTAIN_CAR_LEARNERS["hedger"]["input_weights"],
-            "horizon": 200,
+            "k": _MOUNTAIN_CAR_HEDGER["k"],
+            "input_weights": _MOUNTAIN_CAR_HEDGER["input_weights"],
+            "horizon": _MOUNTAIN_CAR_PROTOCOL.max_steps,
         },
         evaluation=_grid_starts,
         demonstration_start=lambda _: {"state": list(DEMONSTRATION_START)},
@@ -309,7 +313,7 @@ def hedger_arguments(settings: dict[str, Any]) -> dict[str, Any]:
 def check_hedger_settings(settings: Any) -> None:
     """ValueError unless settings can be a saved session's HEDGER settings (an imported
     bundle's header is not trusted)."""
-    allowed = {"input_weights", "horizon", "reward_bounds"}
+    allowed = {key for spec in WORLDS.values() for key in spec.hedger} - {"k"}
     if not isinstance(settings, dict) or not set(settings) <= allowed:
         raise ValueError(
             f"HEDGER settings must be a mapping with keys among {sorted(allowed)}, got {settings!r}"
