@@ -22,6 +22,7 @@ class EvaluationResult(NamedTuple):
     total_reward: npt.NDArray[np.float64]  # undiscounted return of each run
     steps: npt.NDArray[np.int64]  # transitions taken, including the one that ended the run
     success: npt.NDArray[np.bool_]  # the run reached the goal
+    final_reward: npt.NDArray[np.float64] | None = None  # the reward of each run's last step
 
 
 class EvaluationSummary(NamedTuple):

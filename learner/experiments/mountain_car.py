@@ -22,12 +22,17 @@ from learner.baselines import (
     TabularQ,
 )
 from learner.experiments.benches import Bench
-from learner.experiments.evaluation import summarize
+from learner.experiments.evaluation import EvaluationResult, summarize
 from learner.experiments.runner import evaluate_greedy, run_learning_episode
 from learner.experiments.statistics import curve_summary, plot_curves, print_curve
 from learner.hedger import Hedger, HedgerParams
 from learner.jaql import JaqlAgent, JaqlParams, Phase, ValueFunction
-from sim.mountain_car import DEMONSTRATION_START, EVALUATION_STARTS, MountainCarEnv
+from sim.mountain_car import (
+    DEMONSTRATION_START,
+    EVALUATION_STARTS,
+    MountainCarEnv,
+    MountainCarParams,
+)
 from sim.policies.mountain_car import EnergyPumpingDriver
 
 
@@ -110,7 +115,8 @@ def make_value_function(
 
 
 def evaluate(value_function: ValueFunction, protocol: MountainCarProtocol) -> dict[str, float]:
-    """Greedy runs from the 100 grid starts: reward, steps, success %, non-default %."""
+    """Greedy runs from the 100 grid starts: reward, steps, success %, non-default %, and the
+    reward's two parts (reward = goal_reward - wall_hits)."""
     starts = [{"state": s} for s in EVALUATION_STARTS]
     found = evaluate_greedy(
         lambda: MountainCarEnv(max_steps=protocol.max_steps),
@@ -124,7 +130,19 @@ def evaluate(value_function: ValueFunction, protocol: MountainCarProtocol) -> di
         "steps": summary.mean_steps,
         "success": summary.success_percent,
         "non_default": 100 * found.non_default_share,
+        **reward_parts(found.result, MountainCarParams().wall_reward),
     }
+
+
+def reward_parts(result: EvaluationResult, wall_reward: float) -> dict[str, float]:
+    """A mountain-car run earns its goal reward on arrival and wall_reward per hit of the left
+    wall, nothing else (A.1): per start, the mean goal reward (0 for a run that never
+    arrives) and the mean number of wall hits, so that reward = goal_reward - wall_hits."""
+    if result.final_reward is None:
+        raise ValueError("reward_parts needs each run's final reward (evaluate_greedy records it)")
+    goal = np.where(result.success, result.final_reward, 0.0)
+    hits = (result.total_reward - goal) / wall_reward
+    return {"goal_reward": float(goal.mean()), "wall_hits": float(hits.mean())}
 
 
 DRIVER_SEED_OFFSET = 10_000  # the demonstrator's generator is seeded with seed + this

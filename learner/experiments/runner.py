@@ -89,7 +89,7 @@ def evaluate_greedy(
     )
     n = len(envs)
     totals, steps, success = np.zeros(n), np.zeros(n, dtype=np.int64), np.zeros(n, dtype=bool)
-    running = np.ones(n, dtype=bool)
+    running, last_reward = np.ones(n, dtype=bool), np.zeros(n)
     confident = asked = 0
     for _ in range(max_steps):
         active = np.flatnonzero(running)
@@ -103,9 +103,10 @@ def evaluate_greedy(
             observation, reward, terminated, truncated, info = envs[i].step(found.actions[row])
             observations[i] = observation
             totals[i] += float(reward)
+            last_reward[i] = float(reward)
             steps[i] += 1
             if terminated or truncated:
                 running[i] = False
                 success[i] = bool(terminated and info.get("reached_goal", True))
-    result = EvaluationResult(totals, steps, success)
+    result = EvaluationResult(totals, steps, success, last_reward)
     return GreedyEvaluation(result, confident / asked if asked else 0.0)

@@ -10,6 +10,8 @@ from scipy import stats
 
 METRICS = ("reward", "steps", "success", "non_default")
 PERCENTAGES = ("success", "non_default")
+PARTS = ("goal_reward", "wall_hits")  # mountain-car's reward split (reward = goal - walls)
+"""Averaged and printed where an evaluation reports them; the plots keep to METRICS."""
 
 
 def mean_ci(values: list[float], level: float = 0.95) -> tuple[float, float]:
@@ -26,7 +28,7 @@ def curve_summary(curves: list[list[dict[str, float]]]) -> list[dict[str, Any]]:
     summary = []
     for points in zip(*curves, strict=True):
         row: dict[str, Any] = {"runs": points[0]["runs"]}
-        for metric in METRICS:
+        for metric in METRICS + PARTS:
             if metric in points[0]:
                 mean, half = mean_ci([p[metric] for p in points])
                 row[metric], row[f"{metric}_ci"] = mean, half
@@ -36,12 +38,12 @@ def curve_summary(curves: list[list[dict[str, float]]]) -> list[dict[str, Any]]:
 
 def print_curve(summary: list[dict[str, Any]], reference: str) -> None:
     """The curve as a table, every few points, and the last point."""
-    print(
-        f"\n{'runs':>5s} {'reward':>14s} {'steps':>15s} {'success %':>15s} {'non-default %':>15s}"
-    )
+    shown = [m for m in METRICS + PARTS if m in summary[0]]
+    titles = {"success": "success %", "non_default": "non-default %"}
+    print("\n runs " + " ".join(f"{titles.get(m, m).replace('_', ' '):>15s}" for m in shown))
     step = max(1, len(summary) // 12)
     for row in summary[::step] + ([summary[-1]] if (len(summary) - 1) % step else []):
-        cells = [f"{row[m]:7.2f} ±{row[m + '_ci']:5.2f}" for m in METRICS if m in row]
+        cells = [f"{row[m]:7.2f} ±{row[m + '_ci']:5.2f}" for m in shown]
         print(f"{row['runs']:5d} " + " ".join(f"{c:>15s}" for c in cells))
     print(f"dissertation: {reference}")
 

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import json
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
+from learner.experiments import mountain_car
 from learner.experiments.evaluation import (
     EvaluationResult,
     evaluate_policy,
@@ -153,3 +155,49 @@ def test_run_from_options_stops_at_max_steps() -> None:
     result = run_from_options(MountainCarEnv(), ALWAYS_LEFT, {"state": [-0.5, 0.0]}, 7)
     # Always-left from x = -0.5 at rest needs more than 7 steps to reach the wall.
     assert (result.total_reward, result.steps, result.success) == (0.0, 7, False)
+
+
+class ConstantGreedy:
+    """A value function whose greedy action is always ``action`` (a test double for
+    mountain_car.evaluate, which asks only greedy_many and predict)."""
+
+    def __init__(self, action: float) -> None:
+        self.action = action
+
+    def greedy_many(self, states):
+        actions = np.full((len(states), 1), self.action)
+        return SimpleNamespace(actions=actions, values=np.zeros(len(states)))
+
+    def predict(self, states, actions):
+        return SimpleNamespace(source=np.zeros(len(states), dtype=np.int64))
+
+
+def hand_rolled_parts(force: float) -> tuple[float, float]:
+    """Mean goal reward and mean wall hits over the grid for a constant force, by hand."""
+    goal_total, hits = 0.0, 0
+    for x, v in EVALUATION_STARTS:
+        for _ in range(200):
+            v = min(max(v + 0.001 * force - 0.0025 * math.cos(3 * x), -0.07), 0.07)
+            x += v
+            if x <= -1.2:
+                x, v, hits = -1.2, 0.0, hits + 1
+            if x >= 0.5:
+                goal_total += 1.0 - abs(v) / 0.07
+                break
+    n = len(EVALUATION_STARTS)
+    return goal_total / n, hits / n
+
+
+@pytest.mark.parametrize("force", [-1.0, 0.0, 1.0])
+def test_mountain_car_evaluation_splits_the_reward_into_goal_and_wall(force: float) -> None:
+    figures = mountain_car.evaluate(ConstantGreedy(force), mountain_car.MountainCarProtocol())
+    goal, hits = hand_rolled_parts(force)
+    assert figures["goal_reward"] == pytest.approx(goal, abs=1e-12)
+    assert figures["wall_hits"] == pytest.approx(hits, abs=1e-12)
+    assert figures["reward"] == pytest.approx(goal - hits, abs=1e-12)
+
+
+def test_reward_parts_needs_the_final_rewards() -> None:
+    result = EvaluationResult(np.zeros(2), np.ones(2, dtype=np.int64), np.zeros(2, dtype=bool))
+    with pytest.raises(ValueError, match="final reward"):
+        mountain_car.reward_parts(result, -1.0)
