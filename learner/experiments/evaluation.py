@@ -39,6 +39,7 @@ class EpisodeResult(NamedTuple):
     total_reward: float  # undiscounted return
     steps: int  # transitions taken, including the one that ended the run
     success: bool  # the run reached the goal
+    final_reward: float = 0.0  # the reward of the run's last step
 
 
 def check_max_steps(max_steps: int) -> None:
@@ -75,8 +76,8 @@ def run_from_options(
         observation, reward, terminated, truncated, info = env.step(policy(observation))
         total_reward += float(reward)
         if terminated or truncated:
-            return EpisodeResult(total_reward, step, reached_goal(terminated, info))
-    return EpisodeResult(total_reward, max_steps, reached_goal(False, info))
+            return EpisodeResult(total_reward, step, reached_goal(terminated, info), float(reward))
+    return EpisodeResult(total_reward, max_steps, reached_goal(False, info), float(reward))
 
 
 def evaluate_policy(
@@ -95,11 +96,12 @@ def evaluate_policy(
         )
     check_max_steps(max_steps)
     runs = [run_from_options(env, policy, {"state": start}, max_steps) for start in starts]
-    rewards, steps, successes = zip(*runs, strict=True)
+    rewards, steps, successes, finals = zip(*runs, strict=True)
     return EvaluationResult(
         total_reward=np.array(rewards, dtype=np.float64),
         steps=np.array(steps, dtype=np.int64),
         success=np.array(successes, dtype=np.bool_),
+        final_reward=np.array(finals, dtype=np.float64),
     )
 
 
@@ -125,3 +127,20 @@ def summarize(result: EvaluationResult) -> EvaluationSummary:
         mean_steps=float(np.mean(steps_to_goal(result))),
         success_percent=100.0 * float(np.mean(result.success)),
     )
+
+
+def reward_parts(result: EvaluationResult, wall_reward: float) -> dict[str, float]:
+    """A mountain-car run earns its goal reward on arrival and wall_reward per hit of the left
+    wall, nothing else (A.1): per start, the mean goal reward (0 for a run that never
+    arrives) and the mean number of wall hits. With A.1's wall reward of -1,
+    reward = goal_reward - wall_hits."""
+    if result.final_reward is None:
+        raise ValueError(
+            "reward_parts needs each run's final reward (evaluate_policy and evaluate_greedy "
+            "record it)"
+        )
+    if not wall_reward < 0:
+        raise ValueError(f"wall_reward must be negative to count wall hits, got {wall_reward}")
+    goal = np.where(result.success, result.final_reward, 0.0)
+    hits = (result.total_reward - goal) / wall_reward
+    return {"goal_reward": float(goal.mean()), "wall_hits": float(hits.mean())}

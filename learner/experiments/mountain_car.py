@@ -22,7 +22,7 @@ from learner.baselines import (
     TabularQ,
 )
 from learner.experiments.benches import Bench
-from learner.experiments.evaluation import EvaluationResult, summarize
+from learner.experiments.evaluation import reward_parts, summarize
 from learner.experiments.runner import evaluate_greedy, run_learning_episode
 from learner.experiments.statistics import curve_summary, plot_curves, print_curve
 from learner.hedger import Hedger, HedgerParams
@@ -132,17 +132,6 @@ def evaluate(value_function: ValueFunction, protocol: MountainCarProtocol) -> di
         "non_default": 100 * found.non_default_share,
         **reward_parts(found.result, MountainCarParams().wall_reward),
     }
-
-
-def reward_parts(result: EvaluationResult, wall_reward: float) -> dict[str, float]:
-    """A mountain-car run earns its goal reward on arrival and wall_reward per hit of the left
-    wall, nothing else (A.1): per start, the mean goal reward (0 for a run that never
-    arrives) and the mean number of wall hits, so that reward = goal_reward - wall_hits."""
-    if result.final_reward is None:
-        raise ValueError("reward_parts needs each run's final reward (evaluate_greedy records it)")
-    goal = np.where(result.success, result.final_reward, 0.0)
-    hits = (result.total_reward - goal) / wall_reward
-    return {"goal_reward": float(goal.mean()), "wall_hits": float(hits.mean())}
 
 
 DRIVER_SEED_OFFSET = 10_000  # the demonstrator's generator is seeded with seed + this

@@ -14,10 +14,15 @@ import numpy as np
 import numpy.typing as npt
 
 from learner.experiments.benches import Bench
-from learner.experiments.evaluation import EvaluationSummary
-from learner.experiments.fixed_policies import MAX_STEPS, TABLE_7_1, evaluate_on_grid
+from learner.experiments.evaluation import (
+    EvaluationSummary,
+    evaluate_policy,
+    reward_parts,
+    summarize,
+)
+from learner.experiments.fixed_policies import MAX_STEPS, TABLE_7_1
 from learner.types import BoolArray, FloatArray, IntArray
-from sim.mountain_car import MountainCarParams
+from sim.mountain_car import EVALUATION_STARTS, MountainCarEnv, MountainCarParams
 
 # Section 7.1 trains tabular Q-learning on 100 x 100 states and 100 actions with 10^10
 # experiences. We solve the same kind of fine discretisation by value iteration instead:
@@ -305,6 +310,7 @@ class OptimalRow(NamedTuple):
     solution: ValueIterationResult
     summary: EvaluationSummary  # scored with the task's own reward, 1 - |v|/0.07 at the goal
     seconds: float  # value iteration and evaluation
+    parts: dict[str, float]  # the reward's split: goal_reward and wall_hits (reward_parts)
 
 
 def summary_figures(summary: EvaluationSummary) -> dict[str, float]:
@@ -320,6 +326,7 @@ def row_figures(row: OptimalRow) -> dict[str, Any]:
     """The JSON form of a row."""
     return {
         **summary_figures(row.summary),
+        **row.parts,
         "iterations": row.solution.iterations,
         "residual": row.solution.residual,
         "converged": row.solution.converged,
@@ -347,8 +354,12 @@ def solve_and_evaluate(
         action_set(params, config.actions),
         config.gamma,
     )
-    summary = evaluate_on_grid(policy)
-    return OptimalRow(key, solution, summary, time.perf_counter() - start)
+    # table 7.1's protocol (fixed_policies.evaluate_on_grid), keeping each run's final reward
+    result = evaluate_policy(
+        MountainCarEnv(max_steps=MAX_STEPS), policy, EVALUATION_STARTS, MAX_STEPS
+    )
+    parts = reward_parts(result, MountainCarParams().wall_reward)
+    return OptimalRow(key, solution, summarize(result), time.perf_counter() - start, parts)
 
 
 def _cells(summary: EvaluationSummary) -> str:
@@ -361,12 +372,13 @@ def _cells(summary: EvaluationSummary) -> str:
 def format_table(rows: list[OptimalRow]) -> str:
     """The measured rows beside table 7.1's tabular row and SEED-NOTES's figures."""
     header = f"{'policy':<{LABEL_WIDTH}} {'reward':>7} {'steps':>7} {'success':>8}"
-    lines = [f"{header}  {'sweeps':>6} residual"]
+    lines = [f"{header}  {'sweeps':>6} residual {'goal':>6} {'walls':>6}"]
     for row in rows:
         solution = row.solution
         lines.append(
             f"{ROW_LABELS[row.key]:<{LABEL_WIDTH}} {_cells(row.summary)}  "
-            f"{solution.iterations:>6d} {solution.residual:.1e}"
+            f"{solution.iterations:>6d} {solution.residual:.1e}  "
+            f"{row.parts['goal_reward']:>6.3f} {row.parts['wall_hits']:>6.2f}"
             + ("" if solution.converged else " NOT CONVERGED")
         )
     references = [

@@ -14,6 +14,7 @@ from learner.experiments.evaluation import (
     EvaluationResult,
     evaluate_policy,
     reached_goal,
+    reward_parts,
     run_from_options,
     steps_to_goal,
     summarize,
@@ -200,4 +201,14 @@ def test_mountain_car_evaluation_splits_the_reward_into_goal_and_wall(force: flo
 def test_reward_parts_needs_the_final_rewards() -> None:
     result = EvaluationResult(np.zeros(2), np.ones(2, dtype=np.int64), np.zeros(2, dtype=bool))
     with pytest.raises(ValueError, match="final reward"):
-        mountain_car.reward_parts(result, -1.0)
+        reward_parts(result, -1.0)
+
+
+def test_evaluate_policy_keeps_each_runs_final_reward() -> None:
+    result = evaluate_policy(MountainCarEnv(), ALWAYS_LEFT, EVALUATION_STARTS, 200)
+    goal, hits = hand_rolled_parts(-1.0)
+    parts = reward_parts(result, -1.0)
+    assert parts["goal_reward"] == pytest.approx(goal, abs=1e-12)
+    assert parts["wall_hits"] == pytest.approx(hits, abs=1e-12)
+    with pytest.raises(ValueError, match="negative"):
+        reward_parts(result, 0.0)

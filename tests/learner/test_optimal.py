@@ -192,6 +192,7 @@ def test_cli_writes_json_and_plot(tmp_path, capsys) -> None:
     for row in figures["rows"].values():
         assert {"reward", "steps", "success", "iterations", "residual", "converged"} <= set(row)
         assert 0.0 <= row["success"] <= 100.0
+        assert row["reward"] == pytest.approx(row["goal_reward"] - row["wall_hits"], abs=1e-12)
     assert figures["config"]["grid"] == 21 and figures["config"]["actions"] == 3
     assert plot_path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     out = capsys.readouterr().out
