@@ -8,6 +8,7 @@ import numpy as np
 
 from learner.experiments.benches import Bench
 from learner.experiments.evaluation import (
+    EvaluationResult,
     EvaluationSummary,
     Policy,
     evaluate_policy,
@@ -45,10 +46,15 @@ TABLE_7_3_OPTIMAL = -1.4293
 """Table 7.3's total reward of the optimal line-car policy."""
 
 
-def evaluate_on_grid(policy: Policy) -> EvaluationSummary:
+def run_on_grid(policy: Policy) -> EvaluationResult:
     """Table 7.1's protocol: one run from each of the 100 grid starts, at most 200 steps."""
     env = MountainCarEnv(max_steps=MAX_STEPS)
-    return summarize(evaluate_policy(env, policy, EVALUATION_STARTS, MAX_STEPS))
+    return evaluate_policy(env, policy, EVALUATION_STARTS, MAX_STEPS)
+
+
+def evaluate_on_grid(policy: Policy) -> EvaluationSummary:
+    """run_on_grid's three figures (reward, steps, success)."""
+    return summarize(run_on_grid(policy))
 
 
 def mean_summary(summaries: list[EvaluationSummary]) -> EvaluationSummary:

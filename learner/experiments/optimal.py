@@ -14,15 +14,10 @@ import numpy as np
 import numpy.typing as npt
 
 from learner.experiments.benches import Bench
-from learner.experiments.evaluation import (
-    EvaluationSummary,
-    evaluate_policy,
-    reward_parts,
-    summarize,
-)
-from learner.experiments.fixed_policies import MAX_STEPS, TABLE_7_1
+from learner.experiments.evaluation import EvaluationSummary, reward_parts, summarize
+from learner.experiments.fixed_policies import MAX_STEPS, TABLE_7_1, run_on_grid
 from learner.types import BoolArray, FloatArray, IntArray
-from sim.mountain_car import EVALUATION_STARTS, MountainCarEnv, MountainCarParams
+from sim.mountain_car import MountainCarParams
 
 # Section 7.1 trains tabular Q-learning on 100 x 100 states and 100 actions with 10^10
 # experiences. We solve the same kind of fine discretisation by value iteration instead:
@@ -354,10 +349,7 @@ def solve_and_evaluate(
         action_set(params, config.actions),
         config.gamma,
     )
-    # table 7.1's protocol (fixed_policies.evaluate_on_grid), keeping each run's final reward
-    result = evaluate_policy(
-        MountainCarEnv(max_steps=MAX_STEPS), policy, EVALUATION_STARTS, MAX_STEPS
-    )
+    result = run_on_grid(policy)
     parts = reward_parts(result, MountainCarParams().wall_reward)
     return OptimalRow(key, solution, summarize(result), time.perf_counter() - start, parts)
 

@@ -22,7 +22,7 @@ from learner.experiments.optimal import (
     value_iteration,
 )
 from server.cli import main
-from sim.mountain_car import MountainCarEnv, MountainCarParams
+from sim.mountain_car import EVALUATION_STARTS, MountainCarEnv, MountainCarParams
 from sim.policies.mountain_car import ALWAYS_RIGHT
 
 SMALL = ValueIterationConfig(grid=21, actions=5)
@@ -183,6 +183,19 @@ def test_cli_rejects_a_bad_grid(capsys) -> None:
     assert "grid must be an int >= 2" in capsys.readouterr().err
 
 
+def starts_that_must_hit_the_wall() -> int:
+    """Grid starts moving left so fast that a full push right still hits the wall (by hand)."""
+    count = 0
+    for x, v in EVALUATION_STARTS:
+        while v < 0:
+            v = min(max(v + 0.001 - 0.0025 * math.cos(3 * x), -0.07), 0.07)
+            x += v
+            if x <= -1.2:
+                count += 1
+                break
+    return count
+
+
 def test_cli_writes_json_and_plot(tmp_path, capsys) -> None:
     figures_path, plot_path = tmp_path / "optimal.json", tmp_path / "optimal.png"
     argv = ["bench", "mountain-car-optimal", "--grid", "21", "--actions", "3"]
@@ -192,7 +205,11 @@ def test_cli_writes_json_and_plot(tmp_path, capsys) -> None:
     for row in figures["rows"].values():
         assert {"reward", "steps", "success", "iterations", "residual", "converged"} <= set(row)
         assert 0.0 <= row["success"] <= 100.0
-        assert row["reward"] == pytest.approx(row["goal_reward"] - row["wall_hits"], abs=1e-12)
+        # reward_parts derives the hits from the reward, so check them against the dynamics:
+        # a whole number of hits, and never fewer than the starts no push can save
+        hits = row["wall_hits"] * len(EVALUATION_STARTS)
+        assert hits == pytest.approx(round(hits), abs=1e-9)
+        assert round(hits) >= starts_that_must_hit_the_wall()
     assert figures["config"]["grid"] == 21 and figures["config"]["actions"] == 3
     assert plot_path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     out = capsys.readouterr().out
