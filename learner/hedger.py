@@ -78,6 +78,12 @@ class HedgerParams:
     prefer_confident: bool = False  # True: the greedy search ranks every confident value
     # above every unsure one (ours; False is algorithm 9 as printed, where an unsure LWA or
     # default value can win the max over actions whose values HEDGER knows)
+    unsure_update_from_default: bool = False  # True: a backup at an (s, a) where HEDGER is
+    # unsure starts from default_q, as algorithm 7's prediction would, even with use_lwa
+    # (ours; False is algorithm 8 with LWA's average as q_t). In a reverse-cache sweep LWA's
+    # q_t is the average of the points just stored one step nearer the reward, so each new
+    # point keeps 1 - alpha (1 - gamma) of their value instead of gamma: with gamma 0.9
+    # the homing values fall 2 % a step where they should fall 10 %
     reward_bounds: tuple[float, float] | None = None  # declared (r_min, r_max), else observed
     input_weights: tuple[float, ...] | None = None  # distance weight per input after scaling
     # to [0, 1] (4.5.2); None: all 1
@@ -171,7 +177,7 @@ class Update(NamedTuple):
     """One training step of algorithm 8."""
 
     q_new: float  # the value stored with the new point
-    q_old: float  # the prediction at (s_t, a_t) before the update
+    q_old: float  # the value the update started from: the prediction at (s_t, a_t)
     q_next: float  # the best next-state value (0 if terminal)
 
 
@@ -509,6 +515,8 @@ class Hedger:
             q_next = 0.0 if terminal else self.greedy(next_state).value
             prediction, near = self._predict_scaled(query)
         q_old = float(prediction.values[0])
+        if self.params.unsure_update_from_default and prediction.source[0] != Source.LWR:
+            q_old = self.params.default_q
         q_new = q_old + self.params.alpha * (reward + self.params.gamma * q_next - q_old)
         if self.params.smoothing:
             self._smooth(near, q_new)
@@ -608,7 +616,9 @@ class Hedger:
             meta = json.loads(str(data["meta"]))
             params_dict = meta["params"]
             params_dict["search"] = SearchParams(**params_dict["search"])
-            params_dict.setdefault("prefer_confident", False)  # saved before the switch existed
+            # saved before these switches existed
+            params_dict.setdefault("prefer_confident", False)
+            params_dict.setdefault("unsure_update_from_default", False)
             for key in ("bandwidth_range", "reward_bounds", "input_weights"):
                 if params_dict[key] is not None:
                     params_dict[key] = tuple(params_dict[key])

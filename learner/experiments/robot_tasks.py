@@ -15,9 +15,13 @@ the confident LWR answers; the robot then leaves the demonstrated region and kno
 Homing, seed 0, greedy evaluations from the 10 set-ups after 5 and 10 joystick runs: 0 and 0
 of 10 reach the goal with LWA, 10 (117 steps) and 7 (99 steps) with the default value.
 ``--learner hedger-confident`` keeps LWA but ranks confident values first in the greedy search
-(``HedgerParams.prefer_confident``). Five seeds (README, "Line-car and the robot tasks"):
-homing after 5 joystick runs then 5 phase-two runs, 5.4 and 7.8 of 10 reach the goal; the
-joystick corridor after 10 runs, 4.4 of 5 (LWA as printed, seed 0: none). The example-policy
+(``HedgerParams.prefer_confident``). Ten seeds (README, "Line-car and the robot tasks"):
+homing after 5 joystick runs then 5 phase-two runs, 3.7 and 6.6 of 10 reach the goal with it,
+7.6 and 7.0 with ``hedger-default`` (whose phase two takes 2.5 times the steps: where nothing
+is known the robot circles). LWA's q_t inflates the values a reverse-cache sweep stores at
+gamma 0.9. Five seeds: the joystick corridor after 10 runs, 4.4 of 5 with
+``hedger-confident`` (LWA as printed, seed 0: none); one obstacle after 15 + 20 runs, 6.6 of
+10 with it and 4.0 with ``hedger-default``. The example-policy
 corridor learns with neither: its actions are nearly a function of the bearing, so the
 neighbours lie on a thin slab and almost every query falls outside the hull.
 """

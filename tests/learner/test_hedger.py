@@ -1,5 +1,7 @@
 """HEDGER prediction and training (algorithms 7-8) against hand computations and lstsq."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -117,6 +119,33 @@ def test_update_bootstraps_from_the_greedy_next_value():
     assert step.q_new == pytest.approx(expected)
 
 
+@pytest.mark.parametrize("from_default", [False, True])
+def test_an_unsure_backup_starts_from_lwa_or_with_the_switch_from_the_default(from_default):
+    # Three points valued 0.5 near the query: too few for LWR (k = 8), so LWA answers 0.5.
+    params = HedgerParams(
+        **{**FIXED.__dict__, "unsure_update_from_default": from_default, "smoothing": False}
+    )
+    hedger = Hedger(*UNIT, params)
+    for offset in (0.0, 0.01, 0.02):
+        hedger.add_point([0.5 + offset, 0.5], [0.5], 0.5)
+    before = hedger.predict([[0.5, 0.5]], [[0.5]])
+    assert before.source[0] == Source.LWA and before.values[0] == pytest.approx(0.5)
+    step = hedger.update([0.5, 0.5], [0.5], 1.0, [0.6, 0.6], terminal=True)
+    start = 0.0 if from_default else 0.5  # the default, or LWA's average
+    assert step.q_old == pytest.approx(start)
+    assert step.q_new == pytest.approx(start + 0.2 * (1.0 - start))
+    assert hedger.values[len(hedger) - 1] == pytest.approx(step.q_new)
+
+
+def test_a_confident_backup_starts_from_lwr_with_the_switch_on_or_off():
+    steps = []
+    for from_default in (False, True):
+        params = HedgerParams(**{**FIXED.__dict__, "unsure_update_from_default": from_default})
+        steps.append(filled(params, linear).update([0.4, 0.4], [0.4], 0.0, [0.4, 0.4], True))
+    assert steps[0].q_old == pytest.approx(linear([0.4, 0.4, 0.4]), abs=1e-8)
+    assert steps[1] == steps[0]
+
+
 def test_region_smoothing_moves_each_neighbour_by_alpha_times_its_own_weight():
     params = HedgerParams(auto_bandwidth=False, bandwidth=0.3, k=8, reward_bounds=(-5, 5))
     hedger = filled(params, linear, n_side=5)
@@ -148,6 +177,23 @@ def test_save_and_load_predict_exactly_the_same(tmp_path):
     np.testing.assert_array_equal(a.values, b.values)
     np.testing.assert_array_equal(a.source, b.source)
     assert loaded.leaf_bandwidth == hedger.leaf_bandwidth
+
+
+def test_a_file_saved_before_the_later_switches_loads_with_them_off(tmp_path):
+    params = HedgerParams(prefer_confident=True, unsure_update_from_default=True)
+    hedger = filled(HedgerParams(**{**params.__dict__, "reward_bounds": (-5, 5)}), linear, 4)
+    path = tmp_path / "hedger.npz"
+    hedger.save(path)
+    with np.load(path, allow_pickle=False) as data:
+        arrays = {name: data[name] for name in data.files}
+    meta = json.loads(str(arrays["meta"]))
+    for switch in ("prefer_confident", "unsure_update_from_default"):
+        del meta["params"][switch]  # as an older version wrote it
+    arrays["meta"] = np.array(json.dumps(meta))
+    np.savez(path, **arrays)
+    loaded = Hedger.load(path).params
+    assert not loaded.prefer_confident and not loaded.unsure_update_from_default
+    assert loaded.k == hedger.params.k
 
 
 def test_automatic_bandwidths_are_per_leaf_and_inside_the_search_range():
