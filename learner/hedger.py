@@ -83,7 +83,8 @@ class HedgerParams:
     # (ours; False is algorithm 8 with LWA's average as q_t). In a reverse-cache sweep LWA's
     # q_t is the average of the points just stored one step nearer the reward, so each new
     # point keeps 1 - alpha (1 - gamma) of their value instead of gamma: with gamma 0.9
-    # the homing values fall 2 % a step where they should fall 10 %
+    # the homing values fall 2 % a step where they should fall 10 %. No learner uses it:
+    # homing and mountain-car both did worse with it (README)
     reward_bounds: tuple[float, float] | None = None  # declared (r_min, r_max), else observed
     input_weights: tuple[float, ...] | None = None  # distance weight per input after scaling
     # to [0, 1] (4.5.2); None: all 1
@@ -616,9 +617,8 @@ class Hedger:
             meta = json.loads(str(data["meta"]))
             params_dict = meta["params"]
             params_dict["search"] = SearchParams(**params_dict["search"])
-            # saved before these switches existed
-            params_dict.setdefault("prefer_confident", False)
-            params_dict.setdefault("unsure_update_from_default", False)
+            # A file saved before a later switch existed lacks it: HedgerParams' default
+            # (off) then applies, which is how such a file's HEDGER ran.
             for key in ("bandwidth_range", "reward_bounds", "input_weights"):
                 if params_dict[key] is not None:
                     params_dict[key] = tuple(params_dict[key])

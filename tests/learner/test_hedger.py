@@ -180,8 +180,10 @@ def test_save_and_load_predict_exactly_the_same(tmp_path):
 
 
 def test_a_file_saved_before_the_later_switches_loads_with_them_off(tmp_path):
-    params = HedgerParams(prefer_confident=True, unsure_update_from_default=True)
-    hedger = filled(HedgerParams(**{**params.__dict__, "reward_bounds": (-5, 5)}), linear, 4)
+    params = HedgerParams(
+        prefer_confident=True, unsure_update_from_default=True, reward_bounds=(-5, 5)
+    )
+    hedger = filled(params, linear, 4)
     path = tmp_path / "hedger.npz"
     hedger.save(path)
     with np.load(path, allow_pickle=False) as data:
