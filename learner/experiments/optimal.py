@@ -291,10 +291,19 @@ class GreedyPolicy:
     def __call__(self, observation: npt.ArrayLike) -> FloatArray:
         """The greedy action for one observation (x, v), shape (1,)."""
         x, v = np.asarray(observation, dtype=np.float64)
-        step = step_batch(self.params, x, v, self.actions)  # arrays of shape (A,)
+        return np.array([self.actions[int(np.argmax(self.action_values(x, v)))]])
+
+    def action_values(
+        self, positions: npt.ArrayLike, velocities: npt.ArrayLike, actions: Any = None
+    ) -> FloatArray:
+        """Q*(s, a) = ``r + gamma V(s')`` of states of shape S: shape S + (A,) for the action
+        set (or for ``actions``, any shape that broadcasts with S + (1,))."""
+        actions = self.actions if actions is None else np.asarray(actions, dtype=np.float64)
+        x = np.asarray(positions, dtype=np.float64)[..., np.newaxis]
+        v = np.asarray(velocities, dtype=np.float64)[..., np.newaxis]
+        step = step_batch(self.params, x, v, actions)
         following = self.grid.interpolate(self.values, step.position, step.velocity)
-        scores = step.reward + self.gamma * np.where(step.terminated, 0.0, following)
-        return np.array([self.actions[int(np.argmax(scores))]])
+        return step.reward + self.gamma * np.where(step.terminated, 0.0, following)
 
 
 # ---- the bench ----------------------------------------------------------------------------
@@ -329,17 +338,12 @@ def row_figures(row: OptimalRow) -> dict[str, Any]:
     }
 
 
-def solve_and_evaluate(
+def optimal_policy(
     key: str, config: ValueIterationConfig, progress: ProgressCallback | None = None
-) -> OptimalRow:
-    """Value iteration for one reward of ``REWARDS``, then its greedy policy on the 100 starts.
-
-    Whatever reward the policy was optimised for, the evaluation scores it with the task's own
-    (velocity-penalised) reward and counts steps as table 7.1 does (``evaluation.summarize``).
-    """
+) -> tuple[ValueIterationResult, GreedyPolicy]:
+    """Value iteration for one reward of ``REWARDS`` and the greedy policy on its values."""
     if key not in REWARDS:
         raise ValueError(f"unknown reward {key!r}; choose one of {sorted(REWARDS)}")
-    start = time.perf_counter()
     params = MountainCarParams(flat_goal_reward=REWARDS[key])
     solution = value_iteration(params, config, progress)
     policy = GreedyPolicy(
@@ -349,6 +353,19 @@ def solve_and_evaluate(
         action_set(params, config.actions),
         config.gamma,
     )
+    return solution, policy
+
+
+def solve_and_evaluate(
+    key: str, config: ValueIterationConfig, progress: ProgressCallback | None = None
+) -> OptimalRow:
+    """Value iteration for one reward of ``REWARDS``, then its greedy policy on the 100 starts.
+
+    Whatever reward the policy was optimised for, the evaluation scores it with the task's own
+    (velocity-penalised) reward and counts steps as table 7.1 does (``evaluation.summarize``).
+    """
+    start = time.perf_counter()
+    solution, policy = optimal_policy(key, config, progress)
     result = run_on_grid(policy)
     parts = reward_parts(result, MountainCarParams().wall_reward)
     return OptimalRow(key, solution, summarize(result), time.perf_counter() - start, parts)

@@ -1,0 +1,358 @@
+"""Where mountain-car's greedy policy loses value: every greedy step against value
+iteration's Q* (Smart 2002, 7.1 and table 7.2; appendix A.1's reward)."""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import math
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from learner.experiments.benches import Bench
+from learner.experiments.mountain_car import (
+    ALL_LEARNERS,
+    TRAINING_REWARDS,
+    MountainCarProtocol,
+    demonstrate,
+    make_value_function,
+)
+from learner.experiments.optimal import GreedyPolicy, ValueIterationConfig, optimal_policy
+from learner.experiments.runner import run_learning_episode
+from learner.jaql import JaqlAgent, JaqlParams, Phase, ValueFunction
+from learner.types import FloatArray, IntArray
+from sim.mountain_car import EVALUATION_STARTS, MountainCarEnv
+
+REGIONS: tuple[tuple[str, float, float], ...] = (
+    ("wall", -math.inf, -0.9),
+    ("left slope", -0.9, -0.5),
+    ("valley", -0.5, 0.0),
+    ("right slope", 0.0, 0.3),
+    ("near the top", 0.3, math.inf),
+)
+"""Bands of position x [m] the steps are grouped by: (name, low, high), low <= x < high."""
+
+TOP = 0.3
+"""[m] From here on, states moving right are where braking can lower the arrival speed."""
+
+COMPARED_ACTIONS = 9
+"""Forces, evenly spaced over [-1, 1], at which Q* and the learned Q are compared."""
+
+
+@dataclass(frozen=True)
+class GreedyTrace:
+    """Every step of the greedy runs from the 100 grid starts, in run order."""
+
+    start: IntArray  # (n,) which start each step belongs to
+    states: FloatArray  # (n, 2) (x, v) before the step
+    actions: FloatArray  # (n,) the greedy action taken
+    learned_values: FloatArray  # (n,) the learner's value of that action (its greedy value)
+    rewards: FloatArray  # (n,)
+    own_returns: FloatArray  # (n,) discounted return of the greedy run from this step on
+    totals: FloatArray  # (100,) each run's total reward
+    steps: IntArray  # (100,) steps each run took
+    success: FloatArray  # (100,) 1.0 where the run reached the goal
+    arrival_speeds: FloatArray  # (successes,) |v| on arrival
+
+
+def trace_greedy(value_function: ValueFunction, protocol: MountainCarProtocol) -> GreedyTrace:
+    """The greedy runs of ``mountain_car.evaluate`` (all starts at once, one batched search a
+    step), recording every step."""
+    envs = [MountainCarEnv(max_steps=protocol.max_steps) for _ in EVALUATION_STARTS]
+    observations = np.array(
+        [env.reset(options={"state": s})[0] for env, s in zip(envs, EVALUATION_STARTS, strict=True)]
+    )
+    n = len(envs)
+    running = np.ones(n, dtype=bool)
+    totals, steps, success = np.zeros(n), np.zeros(n, dtype=np.int64), np.zeros(n)
+    arrivals: list[float] = []
+    columns: dict[str, list[Any]] = {k: [] for k in ("start", "states", "actions", "values", "r")}
+    for _ in range(protocol.max_steps):
+        active = np.flatnonzero(running)
+        if len(active) == 0:
+            break
+        found = value_function.greedy_many(observations[active])
+        for row, i in enumerate(active):
+            columns["start"].append(i)
+            columns["states"].append(observations[i].copy())
+            columns["actions"].append(float(found.actions[row][0]))
+            columns["values"].append(float(found.values[row]))
+            observation, reward, terminated, truncated, info = envs[i].step(found.actions[row])
+            observations[i] = observation
+            columns["r"].append(float(reward))
+            totals[i] += float(reward)
+            steps[i] += 1
+            if terminated or truncated:
+                running[i] = False
+                if terminated and info.get("reached_goal", True):
+                    success[i] = 1.0
+                    arrivals.append(abs(float(observation[1])))
+    start = np.array(columns["start"], dtype=np.int64)
+    rewards = np.array(columns["r"])
+    return GreedyTrace(
+        start,
+        np.array(columns["states"]).reshape(-1, 2),
+        np.array(columns["actions"]),
+        np.array(columns["values"]),
+        rewards,
+        discounted_returns(start, rewards, protocol.gamma),
+        totals,
+        steps,
+        success,
+        np.array(arrivals),
+    )
+
+
+def discounted_returns(start: IntArray, rewards: FloatArray, gamma: float) -> FloatArray:
+    """Each step's discounted return to the end of its own run (steps of a run in order)."""
+    returns = np.zeros(len(rewards))
+    following: dict[int, float] = {}
+    for i in range(len(rewards) - 1, -1, -1):
+        run = int(start[i])
+        following[run] = rewards[i] + gamma * following.get(run, 0.0)
+        returns[i] = following[run]
+    return returns
+
+
+def compare_with_optimum(
+    trace: GreedyTrace, value_function: ValueFunction, optimum: GreedyPolicy
+) -> dict[str, Any]:
+    """Regret against Q* by region, values against V* and the run's own return, and the
+    action preference near the top."""
+    x, v = trace.states[:, 0], trace.states[:, 1]
+    forces = np.linspace(-1.0, 1.0, COMPARED_ACTIONS)
+    q_star = optimum.action_values(x, v, forces)  # (n, A)
+    q_taken = optimum.action_values(x, v, trace.actions[:, None])[:, 0]
+    v_star = np.maximum(q_star.max(axis=1), q_taken)  # the learner's own action may beat all A
+    regret = v_star - q_taken
+    starts = len(trace.totals)
+    regions = []
+    for name, low, high in REGIONS:
+        band = (x >= low) & (x < high)
+        regions.append(
+            {
+                "region": name,
+                "x_low": low,
+                "x_high": high,
+                "steps": int(band.sum()),
+                "regret_per_start": float(regret[band].sum() / starts),
+                "value": _mean(trace.learned_values[band]),
+                "optimal_value": _mean(v_star[band]),
+                "own_return": _mean(trace.own_returns[band]),
+            }
+        )
+    return {
+        "reward": float(trace.totals.mean()),
+        "steps": float(trace.steps.mean()),
+        "success": 100.0 * float(trace.success.mean()),
+        "arrival_speed": _mean(trace.arrival_speeds),
+        "regret_per_start": float(regret.sum() / starts),
+        "regions": regions,
+        "near_top": near_top(trace, value_function, q_star, forces),
+    }
+
+
+def near_top(
+    trace: GreedyTrace, value_function: ValueFunction, q_star: FloatArray, forces: FloatArray
+) -> dict[str, Any]:
+    """At visited states beyond TOP moving right: how much braking (-1) beats pushing (+1)
+    by Q* and by the learner, and Q against the action where braking gains most by Q*."""
+    x, v = trace.states[:, 0], trace.states[:, 1]
+    rows = np.flatnonzero((x >= TOP) & (v > 0))
+    if len(rows) == 0:
+        return {"steps": 0}
+    states = trace.states[rows]
+    ends = np.array([[-1.0], [1.0]])
+    brake = value_function.predict(states, np.repeat(ends[:1], len(rows), axis=0)).values
+    push = value_function.predict(states, np.repeat(ends[1:], len(rows), axis=0)).values
+    star_gain = q_star[rows, 0] - q_star[rows, -1]
+    learned_gain = np.asarray(brake) - np.asarray(push)
+    example = int(rows[np.argmax(star_gain)])  # where braking matters most
+    learned = value_function.predict(
+        np.repeat(trace.states[example : example + 1], len(forces), axis=0), forces[:, None]
+    ).values
+    return {
+        "steps": len(rows),
+        "braking_gain_optimal": float(star_gain.mean()),
+        "braking_gain_learned": float(learned_gain.mean()),
+        "share_wrong_way": 100.0 * float(np.mean((star_gain > 0) & (learned_gain < 0))),
+        "mean_action": float(trace.actions[rows].mean()),
+        "example": {
+            "state": trace.states[example].tolist(),
+            "actions": forces.tolist(),
+            "q_optimal": q_star[example].tolist(),
+            "q_learned": np.asarray(learned, dtype=float).tolist(),
+        },
+    }
+
+
+def _mean(values: FloatArray) -> float | None:
+    return float(np.mean(values)) if len(values) else None
+
+
+def train_and_compare(
+    learner: str,
+    seed: int,
+    checkpoints: list[int],
+    protocol: MountainCarProtocol,
+    optimum: GreedyPolicy,
+) -> list[dict[str, Any]]:
+    """One seed of the mountain-car bench's training, compared with Q* at each checkpoint
+    (phase-two runs done)."""
+    rng = np.random.default_rng(seed)
+    env = MountainCarEnv(max_steps=protocol.max_steps)
+    env.reset(seed=seed)
+    value_function = make_value_function(learner, env, protocol)
+    training_env = TRAINING_REWARDS.get(learner, lambda plain: plain)(env)
+    agent = JaqlAgent(
+        value_function,
+        env.action_space.low,
+        env.action_space.high,
+        rng,
+        JaqlParams(epsilon=protocol.epsilon, sigma=protocol.sigma),
+    )
+    demonstrate(training_env, agent, protocol, seed)
+    done, found = 0, []
+    for checkpoint in checkpoints:
+        while done < checkpoint:
+            run_learning_episode(training_env, agent, Phase.TWO, protocol.max_steps)
+            done += 1
+        trace = trace_greedy(value_function, protocol)
+        found.append({"runs": checkpoint, **compare_with_optimum(trace, value_function, optimum)})
+        print_checkpoint(found[-1])
+    return found
+
+
+def print_checkpoint(point: dict[str, Any]) -> None:
+    speed = point["arrival_speed"]
+    print(
+        f"after {point['runs']} phase-two runs: reward {point['reward']:.3f}, "
+        f"{point['success']:.0f} % success, arrival speed "
+        f"{'-' if speed is None else f'{speed:.4f}'}, regret {point['regret_per_start']:.3f}"
+        " a start",
+        flush=True,
+    )
+    print(f"  {'region':14s} {'steps':>6s} {'regret':>7s} {'value':>7s} {'V*':>7s} {'own':>7s}")
+    for row in point["regions"]:
+        cells = [row[k] for k in ("value", "optimal_value", "own_return")]
+        shown = " ".join("      -" if c is None else f"{c:7.3f}" for c in cells)
+        print(f"  {row['region']:14s} {row['steps']:6d} {row['regret_per_start']:7.3f} {shown}")
+    top = point["near_top"]
+    if top["steps"]:
+        print(
+            f"  near the top, moving right ({top['steps']} steps): Q*(-1) - Q*(+1) "
+            f"{top['braking_gain_optimal']:+.3f}, learned {top['braking_gain_learned']:+.3f}; "
+            f"learned prefers pushing where Q* brakes at {top['share_wrong_way']:.0f} %",
+            flush=True,
+        )
+
+
+def plot_comparison(points: list[dict[str, Any]], path: str | Path, title: str) -> None:
+    """Values against V* by region at each checkpoint, and Q against the action at the state
+    near the top where braking gains most by Q* (the last checkpoint), as PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")  # files only: no display on servers and CI
+    import matplotlib.pyplot as plt
+
+    figure, (left, right) = plt.subplots(1, 2, figsize=(10, 3.8))
+    names = [name for name, _, _ in REGIONS]
+    where = np.arange(len(names))
+    width = 0.8 / (len(points) + 1)
+    optimal = [row["optimal_value"] for row in points[-1]["regions"]]
+    left.bar(where, [np.nan if o is None else o for o in optimal], width, label="V* (last)")
+    for i, point in enumerate(points, start=1):
+        values = [np.nan if r["value"] is None else r["value"] for r in point["regions"]]
+        left.bar(where + i * width, values, width, label=f"learned, {point['runs']} runs")
+    left.set_xticks(where + 0.4 - width / 2, names, rotation=20)
+    left.set_ylabel("value along the greedy runs")
+    left.legend(fontsize=7, loc="upper left")
+    example = points[-1]["near_top"].get("example")
+    if example is not None:
+        actions = np.array(example["actions"])
+        for key, label in (("q_optimal", "Q*"), ("q_learned", "learned Q")):
+            q = np.array(example[key])
+            right.plot(actions, q - q.max(), marker="o", label=label)
+        x, v = example["state"]
+        right.set_title(f"Q against the action at x = {x:.2f}, v = {v:.3f}", fontsize=9)
+        right.set_xlabel("force")
+        right.set_ylabel("Q minus its maximum")
+        right.legend(fontsize=8)
+    figure.suptitle(title)
+    figure.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=100)
+    plt.close(figure)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--learner", choices=sorted(ALL_LEARNERS), default="hedger")
+    parser.add_argument("--seed", type=int, default=0, help="the training seed")
+    parser.add_argument(
+        "--at",
+        type=int,
+        nargs="+",
+        default=[50, 100, 200],
+        help="phase-two runs after which to compare (increasing, e.g. --at 50 100 200)",
+    )
+    parser.add_argument(
+        "--grid", type=int, default=301, help="value iteration's points per state variable"
+    )
+    defaults = MountainCarProtocol()
+    parser.add_argument("--epsilon", type=float, default=defaults.epsilon)
+    parser.add_argument("--sigma", type=float, default=defaults.sigma)
+    parser.add_argument("--plot", metavar="PATH", help="write the comparison as PNG")
+
+
+def check_checkpoints(checkpoints: list[int]) -> None:
+    if (
+        not checkpoints
+        or checkpoints[0] < 0
+        or any(b <= a for a, b in itertools.pairwise(checkpoints))
+    ):
+        raise ValueError(
+            f"--at must be increasing phase-two run counts >= 0, got {checkpoints}; "
+            "pass e.g. --at 50 100 200"
+        )
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    check_checkpoints(args.at)
+    if args.seed < 0:
+        raise ValueError(f"--seed must be >= 0, got {args.seed}")
+    start = time.perf_counter()
+    config = ValueIterationConfig(grid=args.grid)
+    protocol = MountainCarProtocol(runs=args.at[-1], epsilon=args.epsilon, sigma=args.sigma)
+    print(f"value iteration on a {args.grid} x {args.grid} grid ...", flush=True)
+    _, optimum = optimal_policy("velocity_penalty", config)
+    print(f"mountain-car, {args.learner}, seed {args.seed}, compared after {args.at} runs")
+    points = train_and_compare(args.learner, args.seed, args.at, protocol, optimum)
+    if args.plot:
+        title = f"Mountain-car, {args.learner} (seed {args.seed}) against value iteration"
+        plot_comparison(points, args.plot, title)
+    return {
+        "checkpoints": points,
+        "seconds": time.perf_counter() - start,
+        "config": {
+            "learner": args.learner,
+            "seed": args.seed,
+            "at": args.at,
+            "value_iteration": asdict(config),
+            **asdict(protocol),
+        },
+    }
+
+
+BENCHES = [
+    Bench(
+        "mountain-car-regret",
+        "one mountain-car seed's greedy runs, step by step against value iteration's Q*: "
+        "regret and values by region, the action preference near the top (7.1, table 7.2)",
+        add_arguments,
+        run,
+    )
+]

@@ -1,0 +1,151 @@
+"""The mountain-car comparison with value iteration's Q* (experiments/mountain_car_regret.py)."""
+
+from __future__ import annotations
+
+import json
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from learner.experiments import mountain_car as mc
+from learner.experiments.mountain_car_regret import (
+    COMPARED_ACTIONS,
+    REGIONS,
+    check_checkpoints,
+    compare_with_optimum,
+    discounted_returns,
+    trace_greedy,
+)
+from learner.experiments.optimal import ValueIterationConfig, optimal_policy
+from learner.experiments.runner import evaluate_greedy
+from server.cli import main
+from sim.mountain_car import EVALUATION_STARTS, MountainCarEnv, MountainCarParams
+
+FORCES = np.linspace(-1.0, 1.0, COMPARED_ACTIONS)
+
+
+@pytest.fixture(scope="module")
+def optimum():
+    return optimal_policy("velocity_penalty", ValueIterationConfig(grid=61))[1]
+
+
+class Acting:
+    """A value function whose greedy action is ``choose(states)`` and whose values are Q*:
+    the optimum itself, or a fixed policy scored by Q*."""
+
+    def __init__(self, optimum, choose):
+        self.optimum, self.choose = optimum, choose
+
+    def greedy_many(self, states):
+        actions = self.choose(states)
+        return SimpleNamespace(actions=actions[:, None], values=self.q(states, actions))
+
+    def predict(self, states, actions):
+        return SimpleNamespace(values=self.q(states, np.asarray(actions)[:, 0]))
+
+    def q(self, states, actions):
+        return self.optimum.action_values(states[:, 0], states[:, 1], actions[:, None])[:, 0]
+
+
+def best_of_forces(optimum):
+    def choose(states):
+        q = optimum.action_values(states[:, 0], states[:, 1], FORCES)
+        return FORCES[np.argmax(q, axis=1)]
+
+    return choose
+
+
+def test_the_optimum_has_no_regret_and_its_values_are_v_star(optimum):
+    acting = Acting(optimum, best_of_forces(optimum))
+    trace = trace_greedy(acting, mc.MountainCarProtocol())
+    found = compare_with_optimum(trace, acting, optimum)
+    assert found["regret_per_start"] == 0.0
+    regions = found["regions"]
+    assert sum(row["steps"] for row in regions) == trace.steps.sum() == len(trace.actions)
+    for row in regions:
+        if row["steps"]:
+            assert row["regret_per_start"] == 0.0
+            assert row["value"] == pytest.approx(row["optimal_value"], abs=1e-12)
+    top = found["near_top"]
+    assert top["steps"] > 0 and top["share_wrong_way"] == 0.0
+    assert top["braking_gain_learned"] == pytest.approx(top["braking_gain_optimal"], abs=1e-12)
+    example = top["example"]
+    np.testing.assert_allclose(example["q_learned"], example["q_optimal"], atol=1e-12)
+
+
+def test_always_right_scores_table_7_1_and_loses_value_to_braking(optimum):
+    # Table 7.1: always right earns 0.12 with 80 % success (the same 100 starts and dynamics).
+    acting = Acting(optimum, lambda states: np.ones(len(states)))
+    found = compare_with_optimum(trace_greedy(acting, mc.MountainCarProtocol()), acting, optimum)
+    assert round(found["reward"], 2) == 0.12 and found["success"] == 80.0
+    assert found["regret_per_start"] > 0
+    top = found["near_top"]
+    assert top["braking_gain_optimal"] > 0 and top["mean_action"] == 1.0
+    # Its values are Q*(s, +1): below V* wherever braking or another force is better.
+    for row in found["regions"]:
+        if row["steps"]:
+            assert row["value"] <= row["optimal_value"] + 1e-12
+
+
+def test_the_trace_runs_what_the_grid_evaluation_runs(optimum):
+    protocol = mc.MountainCarProtocol(demonstrations=2)
+    env = MountainCarEnv(max_steps=protocol.max_steps)
+    tabular = mc.make_value_function("tabular", env, protocol)
+    agent = mc.JaqlAgent(
+        tabular, env.action_space.low, env.action_space.high, np.random.default_rng(3)
+    )
+    mc.demonstrate(env, agent, protocol, seed=3)
+    trace = trace_greedy(tabular, protocol)
+    starts = [{"state": s} for s in EVALUATION_STARTS]
+    reference = evaluate_greedy(
+        lambda: MountainCarEnv(max_steps=protocol.max_steps), tabular, starts, protocol.max_steps
+    ).result
+    np.testing.assert_array_equal(trace.totals, reference.total_reward)
+    np.testing.assert_array_equal(trace.steps, reference.steps)
+    np.testing.assert_array_equal(trace.success.astype(bool), reference.success)
+    arrived = np.flatnonzero(reference.success)
+    # A.1's arrival reward is 1 - |v| / 0.07, so each arrival speed follows from the last reward.
+    speeds = (1.0 - reference.final_reward[arrived]) * MountainCarParams().max_speed
+    np.testing.assert_allclose(np.sort(trace.arrival_speeds), np.sort(speeds), atol=1e-12)
+
+
+def test_discounted_returns_by_hand():
+    start = np.array([0, 1, 0, 1, 0])
+    rewards = np.array([0.0, -1.0, 0.0, 0.5, 1.0])
+    gamma = 0.9
+    expected = [0.9**2 * 1.0, -1.0 + 0.9 * 0.5, 0.9 * 1.0, 0.5, 1.0]
+    np.testing.assert_allclose(discounted_returns(start, rewards, gamma), expected)
+
+
+def test_q_star_one_step_from_the_goal_is_the_arrival_reward(optimum):
+    params = MountainCarParams()
+    x, v = 0.49, 0.03
+    forces = np.array([-1.0, 0.0, 1.0])
+    arrival = v + params.force * forces - params.gravity * np.cos(params.hill_frequency * x)
+    assert np.all(x + arrival >= params.goal_position)  # every force arrives: nothing follows
+    np.testing.assert_allclose(
+        optimum.action_values(x, v, forces), 1.0 - np.abs(arrival) / params.max_speed
+    )
+
+
+@pytest.mark.parametrize("at", [[], [5, 3], [2, 2], [-1, 4]])
+def test_checkpoints_must_increase(at):
+    with pytest.raises(ValueError, match="--at must be increasing"):
+        check_checkpoints(at)
+
+
+def test_cli_writes_json_and_plot(tmp_path, capsys):
+    figures_path, plot_path = tmp_path / "regret.json", tmp_path / "regret.png"
+    argv = ["bench", "mountain-car-regret", "--learner", "tabular", "--at", "0", "1"]
+    argv += ["--grid", "31", "--json", str(figures_path), "--plot", str(plot_path)]
+    assert main(argv) == 0
+    figures = json.loads(figures_path.read_text())
+    assert [point["runs"] for point in figures["checkpoints"]] == [0, 1]
+    for point in figures["checkpoints"]:
+        assert [row["region"] for row in point["regions"]] == [name for name, _, _ in REGIONS]
+        assert sum(row["steps"] for row in point["regions"]) > 0
+        assert 0.0 <= point["success"] <= 100.0
+    assert figures["config"]["learner"] == "tabular" and figures["config"]["at"] == [0, 1]
+    assert plot_path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "near the top" in capsys.readouterr().out
