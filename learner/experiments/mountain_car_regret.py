@@ -22,7 +22,7 @@ from learner.experiments.mountain_car import (
     make_value_function,
 )
 from learner.experiments.optimal import GreedyPolicy, ValueIterationConfig, optimal_policy
-from learner.experiments.runner import run_learning_episode
+from learner.experiments.runner import GreedyStep, evaluate_greedy, run_learning_episode
 from learner.jaql import JaqlAgent, JaqlParams, Phase, ValueFunction
 from learner.types import FloatArray, IntArray
 from sim.mountain_car import EVALUATION_STARTS, MountainCarEnv
@@ -60,49 +60,30 @@ class GreedyTrace:
 
 
 def trace_greedy(value_function: ValueFunction, protocol: MountainCarProtocol) -> GreedyTrace:
-    """The greedy runs of ``mountain_car.evaluate`` (all starts at once, one batched search a
-    step), recording every step."""
-    envs = [MountainCarEnv(max_steps=protocol.max_steps) for _ in EVALUATION_STARTS]
-    observations = np.array(
-        [env.reset(options={"state": s})[0] for env, s in zip(envs, EVALUATION_STARTS, strict=True)]
-    )
-    n = len(envs)
-    running = np.ones(n, dtype=bool)
-    totals, steps, success = np.zeros(n), np.zeros(n, dtype=np.int64), np.zeros(n)
-    arrivals: list[float] = []
-    columns: dict[str, list[Any]] = {k: [] for k in ("start", "states", "actions", "values", "r")}
-    for _ in range(protocol.max_steps):
-        active = np.flatnonzero(running)
-        if len(active) == 0:
-            break
-        found = value_function.greedy_many(observations[active])
-        for row, i in enumerate(active):
-            columns["start"].append(i)
-            columns["states"].append(observations[i].copy())
-            columns["actions"].append(float(found.actions[row][0]))
-            columns["values"].append(float(found.values[row]))
-            observation, reward, terminated, truncated, info = envs[i].step(found.actions[row])
-            observations[i] = observation
-            columns["r"].append(float(reward))
-            totals[i] += float(reward)
-            steps[i] += 1
-            if terminated or truncated:
-                running[i] = False
-                if terminated and info.get("reached_goal", True):
-                    success[i] = 1.0
-                    arrivals.append(abs(float(observation[1])))
-    start = np.array(columns["start"], dtype=np.int64)
-    rewards = np.array(columns["r"])
+    """The greedy runs of ``mountain_car.evaluate`` (``runner.evaluate_greedy`` from the 100
+    grid starts), recording every step."""
+    seen: list[GreedyStep] = []
+    found = evaluate_greedy(
+        lambda: MountainCarEnv(max_steps=protocol.max_steps),
+        value_function,
+        [{"state": s} for s in EVALUATION_STARTS],
+        protocol.max_steps,
+        on_step=seen.append,
+    ).result
+    # The steps arrive interleaved across the runs; each run's own steps stay in order.
+    start = np.array([step.start for step in seen], dtype=np.int64)
+    rewards = np.array([step.reward for step in seen])
+    arrivals = [abs(float(step.next_observation[1])) for step in seen if step.reached_goal]
     return GreedyTrace(
         start,
-        np.array(columns["states"]).reshape(-1, 2),
-        np.array(columns["actions"]),
-        np.array(columns["values"]),
+        np.array([step.observation for step in seen], dtype=float).reshape(-1, 2),
+        np.array([float(np.asarray(step.action).reshape(-1)[0]) for step in seen]),
+        np.array([step.value for step in seen]),
         rewards,
         discounted_returns(start, rewards, protocol.gamma),
-        totals,
-        steps,
-        success,
+        found.total_reward,
+        found.steps,
+        found.success.astype(float),
         np.array(arrivals),
     )
 

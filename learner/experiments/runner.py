@@ -75,14 +75,28 @@ class GreedyEvaluation(NamedTuple):
     non_default_share: float  # share of the greedy actions whose value was a confident answer
 
 
+class GreedyStep(NamedTuple):
+    """One step of a greedy evaluation run, as ``evaluate_greedy`` reports it to an observer."""
+
+    start: int  # which start the run began from
+    observation: Any  # before the step
+    action: Any
+    value: float  # the greedy search's value of the action
+    reward: float
+    next_observation: Any
+    reached_goal: bool  # the step ended the run at the goal
+
+
 def evaluate_greedy(
     make_env: Callable[[], gym.Env],
     value_function: Any,
     start_options: Sequence[dict[str, Any]],
     max_steps: int,
+    on_step: Callable[[GreedyStep], None] | None = None,
 ) -> GreedyEvaluation:
     """Run the greedy policy from every start at once: one batched greedy search per step
-    over all still-running episodes. No exploration, no learning."""
+    over all still-running episodes. No exploration, no learning. ``on_step``, if given,
+    sees every step, runs in start order within a step."""
     envs = [make_env() for _ in start_options]
     observations = np.array(
         [env.reset(options=o)[0] for env, o in zip(envs, start_options, strict=True)]
@@ -100,6 +114,7 @@ def evaluate_greedy(
         confident += int(np.sum(sources == SOURCE_LWR))
         asked += len(active)
         for row, i in enumerate(active):
+            before = observations[i].copy()
             observation, reward, terminated, truncated, info = envs[i].step(found.actions[row])
             observations[i] = observation
             totals[i] += float(reward)
@@ -108,5 +123,19 @@ def evaluate_greedy(
             if terminated or truncated:
                 running[i] = False
                 success[i] = bool(terminated and info.get("reached_goal", True))
+            if on_step is not None:
+                value = float(found.values[row])
+                reached = bool(success[i])
+                on_step(
+                    GreedyStep(
+                        int(i),
+                        before,
+                        found.actions[row],
+                        value,
+                        float(reward),
+                        observation,
+                        reached,
+                    )
+                )
     result = EvaluationResult(totals, steps, success, last_reward)
     return GreedyEvaluation(result, confident / asked if asked else 0.0)

@@ -17,8 +17,7 @@ from learner.experiments.mountain_car_regret import (
     discounted_returns,
     trace_greedy,
 )
-from learner.experiments.optimal import ValueIterationConfig, optimal_policy
-from learner.experiments.runner import evaluate_greedy
+from learner.experiments.optimal import ValueIterationConfig, optimal_policy, step_batch
 from server.cli import main
 from sim.mountain_car import EVALUATION_STARTS, MountainCarEnv, MountainCarParams
 
@@ -42,7 +41,8 @@ class Acting:
         return SimpleNamespace(actions=actions[:, None], values=self.q(states, actions))
 
     def predict(self, states, actions):
-        return SimpleNamespace(values=self.q(states, np.asarray(actions)[:, 0]))
+        values = self.q(states, np.asarray(actions)[:, 0])
+        return SimpleNamespace(values=values, source=np.zeros(len(values), dtype=np.int64))
 
     def q(self, states, actions):
         return self.optimum.action_values(states[:, 0], states[:, 1], actions[:, None])[:, 0]
@@ -88,7 +88,7 @@ def test_always_right_scores_table_7_1_and_loses_value_to_braking(optimum):
             assert row["value"] <= row["optimal_value"] + 1e-12
 
 
-def test_the_trace_runs_what_the_grid_evaluation_runs(optimum):
+def test_the_trace_records_every_step_of_the_grid_evaluation():
     protocol = mc.MountainCarProtocol(demonstrations=2)
     env = MountainCarEnv(max_steps=protocol.max_steps)
     tabular = mc.make_value_function("tabular", env, protocol)
@@ -97,16 +97,24 @@ def test_the_trace_runs_what_the_grid_evaluation_runs(optimum):
     )
     mc.demonstrate(env, agent, protocol, seed=3)
     trace = trace_greedy(tabular, protocol)
-    starts = [{"state": s} for s in EVALUATION_STARTS]
-    reference = evaluate_greedy(
-        lambda: MountainCarEnv(max_steps=protocol.max_steps), tabular, starts, protocol.max_steps
-    ).result
-    np.testing.assert_array_equal(trace.totals, reference.total_reward)
-    np.testing.assert_array_equal(trace.steps, reference.steps)
-    np.testing.assert_array_equal(trace.success.astype(bool), reference.success)
-    arrived = np.flatnonzero(reference.success)
-    # A.1's arrival reward is 1 - |v| / 0.07, so each arrival speed follows from the last reward.
-    speeds = (1.0 - reference.final_reward[arrived]) * MountainCarParams().max_speed
+    evaluated = mc.evaluate(tabular, protocol)
+    assert trace.totals.mean() == pytest.approx(evaluated["reward"], abs=1e-12)
+    assert 100 * trace.success.mean() == evaluated["success"]
+    starts = len(EVALUATION_STARTS)
+    np.testing.assert_array_equal(np.bincount(trace.start, minlength=starts), trace.steps)
+    per_run = np.bincount(trace.start, weights=trace.rewards, minlength=starts)
+    np.testing.assert_allclose(per_run, trace.totals, atol=1e-12)
+    for run in range(starts):  # each run's steps chain: one step's end is the next's start
+        states = trace.states[trace.start == run]
+        x, v = states[:-1].T
+        step = step_batch(MountainCarParams(), x, v, trace.actions[trace.start == run][:-1])
+        np.testing.assert_allclose(np.column_stack([step.position, step.velocity]), states[1:])
+        rewards = trace.rewards[trace.start == run]
+        expected = sum(r * protocol.gamma**t for t, r in enumerate(rewards))
+        assert trace.own_returns[trace.start == run][0] == pytest.approx(expected, abs=1e-12)
+    # A.1's arrival reward is 1 - |v| / 0.07, so each arrival speed follows from its reward.
+    finals = np.array([trace.rewards[trace.start == run][-1] for run in range(starts)])
+    speeds = (1.0 - finals[trace.success == 1.0]) * MountainCarParams().max_speed
     np.testing.assert_allclose(np.sort(trace.arrival_speeds), np.sort(speeds), atol=1e-12)
 
 
