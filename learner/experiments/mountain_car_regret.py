@@ -45,7 +45,8 @@ COMPARED_ACTIONS = 9
 
 @dataclass(frozen=True)
 class GreedyTrace:
-    """Every step of the greedy runs from the 100 grid starts, in run order."""
+    """Every step of the greedy runs from the 100 grid starts, in the order taken: the runs
+    interleave, and each run's own steps are in order."""
 
     start: IntArray  # (n,) which start each step belongs to
     states: FloatArray  # (n, 2) (x, v) before the step
@@ -117,8 +118,8 @@ def compare_with_optimum(
         regions.append(
             {
                 "region": name,
-                "x_low": low,
-                "x_high": high,
+                "x_low": low if math.isfinite(low) else None,  # JSON has no infinity
+                "x_high": high if math.isfinite(high) else None,
                 "steps": int(band.sum()),
                 "regret_per_start": float(regret[band].sum() / starts),
                 "value": _mean(trace.learned_values[band]),
@@ -128,7 +129,7 @@ def compare_with_optimum(
         )
     return {
         "reward": float(trace.totals.mean()),
-        "steps": float(trace.steps.mean()),
+        "transitions": float(trace.steps.mean()),  # per run, the arrival included
         "success": 100.0 * float(trace.success.mean()),
         "arrival_speed": _mean(trace.arrival_speeds),
         "regret_per_start": float(regret.sum() / starts),

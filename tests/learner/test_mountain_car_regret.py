@@ -155,5 +155,6 @@ def test_cli_writes_json_and_plot(tmp_path, capsys):
         assert sum(row["steps"] for row in point["regions"]) > 0
         assert 0.0 <= point["success"] <= 100.0
     assert figures["config"]["learner"] == "tabular" and figures["config"]["at"] == [0, 1]
+    assert "Infinity" not in figures_path.read_text()  # strict JSON: unbounded ends are null
     assert plot_path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "near the top" in capsys.readouterr().out
