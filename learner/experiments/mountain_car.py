@@ -151,18 +151,10 @@ def demonstrate(env: gym.Env, agent: JaqlAgent, protocol: MountainCarProtocol, s
         )
 
 
-def run_seed(
-    seed: int,
-    protocol: MountainCarProtocol,
-    learner: str = "hedger",
-    progress: bool = False,
-    evaluator: Executor | None = None,
-) -> list[dict[str, float]]:
-    """One learning experiment; the curve: one evaluation every evaluate_every runs.
-
-    With an evaluator (a process pool), each evaluation runs there on a snapshot of the value
-    function taken at its point in training, while training goes on: the same curve, with
-    the evaluations on another core."""
+def demonstrated_agent(
+    seed: int, protocol: MountainCarProtocol, learner: str = "hedger"
+) -> tuple[gym.Env, JaqlAgent]:
+    """A seed's training world and its agent, after phase one (the demonstrations)."""
     rng = np.random.default_rng(seed)
     env = MountainCarEnv(max_steps=protocol.max_steps)
     env.reset(seed=seed)
@@ -177,6 +169,23 @@ def run_seed(
         JaqlParams(epsilon=protocol.epsilon, sigma=protocol.sigma),
     )
     demonstrate(training_env, agent, protocol, seed)
+    return training_env, agent
+
+
+def run_seed(
+    seed: int,
+    protocol: MountainCarProtocol,
+    learner: str = "hedger",
+    progress: bool = False,
+    evaluator: Executor | None = None,
+) -> list[dict[str, float]]:
+    """One learning experiment; the curve: one evaluation every evaluate_every runs.
+
+    With an evaluator (a process pool), each evaluation runs there on a snapshot of the value
+    function taken at its point in training, while training goes on: the same curve, with
+    the evaluations on another core."""
+    training_env, agent = demonstrated_agent(seed, protocol, learner)
+    value_function = agent.value_function
     evaluations = [(0, _evaluation(value_function, protocol, evaluator))]
     curve: list[dict[str, float]] = []
     for run in range(1, protocol.runs + 1):

@@ -16,14 +16,12 @@ import numpy as np
 from learner.experiments.benches import Bench
 from learner.experiments.mountain_car import (
     ALL_LEARNERS,
-    TRAINING_REWARDS,
     MountainCarProtocol,
-    demonstrate,
-    make_value_function,
+    demonstrated_agent,
 )
 from learner.experiments.optimal import GreedyPolicy, ValueIterationConfig, optimal_policy
 from learner.experiments.runner import GreedyStep, evaluate_greedy, run_learning_episode
-from learner.jaql import JaqlAgent, JaqlParams, Phase, ValueFunction
+from learner.jaql import Phase, ValueFunction
 from learner.types import FloatArray, IntArray
 from sim.mountain_car import EVALUATION_STARTS, MountainCarEnv
 
@@ -185,19 +183,8 @@ def train_and_compare(
 ) -> list[dict[str, Any]]:
     """One seed of the mountain-car bench's training, compared with Q* at each checkpoint
     (phase-two runs done)."""
-    rng = np.random.default_rng(seed)
-    env = MountainCarEnv(max_steps=protocol.max_steps)
-    env.reset(seed=seed)
-    value_function = make_value_function(learner, env, protocol)
-    training_env = TRAINING_REWARDS.get(learner, lambda plain: plain)(env)
-    agent = JaqlAgent(
-        value_function,
-        env.action_space.low,
-        env.action_space.high,
-        rng,
-        JaqlParams(epsilon=protocol.epsilon, sigma=protocol.sigma),
-    )
-    demonstrate(training_env, agent, protocol, seed)
+    training_env, agent = demonstrated_agent(seed, protocol, learner)
+    value_function = agent.value_function
     done, found = 0, []
     for checkpoint in checkpoints:
         while done < checkpoint:
