@@ -34,8 +34,9 @@ REGIONS: tuple[tuple[str, float, float], ...] = (
 )
 """Bands of position x [m] the steps are grouped by: (name, low, high), low <= x < high."""
 
-TOP = 0.3
-"""[m] From here on, states moving right are where braking can lower the arrival speed."""
+TOP = REGIONS[-1][1]
+"""[m] The last region's start: there, states moving right are where braking can lower the
+arrival speed."""
 
 COMPARED_ACTIONS = 9
 """Forces, evenly spaced over [-1, 1], at which Q* and the learned Q are compared."""

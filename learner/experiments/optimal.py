@@ -294,7 +294,10 @@ class GreedyPolicy:
         return np.array([self.actions[int(np.argmax(self.action_values(x, v)))]])
 
     def action_values(
-        self, positions: npt.ArrayLike, velocities: npt.ArrayLike, actions: Any = None
+        self,
+        positions: npt.ArrayLike,
+        velocities: npt.ArrayLike,
+        actions: npt.ArrayLike | None = None,
     ) -> FloatArray:
         """Q*(s, a) = ``r + gamma V(s')`` of states of shape S: shape S + (A,) for the action
         set (or for ``actions``, any shape that broadcasts with S + (1,))."""

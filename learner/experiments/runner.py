@@ -114,7 +114,7 @@ def evaluate_greedy(
         confident += int(np.sum(sources == SOURCE_LWR))
         asked += len(active)
         for row, i in enumerate(active):
-            before = observations[i].copy()
+            before = observations[i].copy() if on_step is not None else None
             observation, reward, terminated, truncated, info = envs[i].step(found.actions[row])
             observations[i] = observation
             totals[i] += float(reward)
