@@ -114,12 +114,18 @@ def make_value_function(
     )
 
 
-def evaluate(value_function: ValueFunction, protocol: MountainCarProtocol) -> dict[str, float]:
+def evaluate(
+    value_function: ValueFunction,
+    protocol: MountainCarProtocol,
+    world: MountainCarParams | None = None,
+) -> dict[str, float]:
     """Greedy runs from the 100 grid starts: reward, steps, success %, non-default %, and the
-    reward's two parts (reward = goal_reward - wall_hits)."""
+    reward's two parts (reward = goal_reward - wall_hits). ``world`` (default: the task's)
+    chooses the reward they are scored with."""
     starts = [{"state": s} for s in EVALUATION_STARTS]
+    world = world if world is not None else MountainCarParams()
     found = evaluate_greedy(
-        lambda: MountainCarEnv(max_steps=protocol.max_steps),
+        lambda: MountainCarEnv(world, max_steps=protocol.max_steps),
         value_function,
         starts,
         protocol.max_steps,
@@ -130,7 +136,7 @@ def evaluate(value_function: ValueFunction, protocol: MountainCarProtocol) -> di
         "steps": summary.mean_steps,
         "success": summary.success_percent,
         "non_default": 100 * found.non_default_share,
-        **reward_parts(found.result, MountainCarParams().wall_reward),
+        **reward_parts(found.result, world.wall_reward),
     }
 
 

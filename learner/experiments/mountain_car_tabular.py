@@ -14,11 +14,10 @@ import numpy as np
 
 from learner.baselines.tabular import TabularParams, TabularQ, bucket_of
 from learner.experiments.benches import Bench
-from learner.experiments.evaluation import reward_parts, summarize
+from learner.experiments.mountain_car import MountainCarProtocol, evaluate
 from learner.experiments.optimal import TABLE_7_1_Q_LEARNING, step_batch, summary_figures
-from learner.experiments.runner import evaluate_greedy
 from learner.types import FloatArray, IntArray
-from sim.mountain_car import EVALUATION_STARTS, MountainCarEnv, MountainCarParams
+from sim.mountain_car import MountainCarParams
 
 # The footnote's table: "Each state variable was discretized into 100 buckets, for a total of
 # 10,000 states. The action variable was also discretized into 100 buckets. The system was
@@ -150,6 +149,7 @@ def sweep(
 
 
 def training_world(config: TabularConfig) -> MountainCarParams:
+    """Mountain-car paying the configuration's training reward at the goal."""
     return MountainCarParams(flat_goal_reward=config.reward == "flat")
 
 
@@ -161,23 +161,14 @@ def checkpoint_sweeps(config: TabularConfig) -> list[int]:
 
 def score(table: TabularQ, flat_goal_reward: bool) -> dict[str, float]:
     """The greedy table from the 100 grid starts, rewarded with or without the velocity penalty."""
-    starts = [{"state": s} for s in EVALUATION_STARTS]
-    world = MountainCarParams(flat_goal_reward=flat_goal_reward)
-    found = evaluate_greedy(
-        lambda: MountainCarEnv(world, max_steps=MAX_STEPS), table, starts, MAX_STEPS
-    )
-    summary = summarize(found.result)
-    return {
-        "reward": summary.mean_reward,
-        "steps": summary.mean_steps,
-        "success": summary.success_percent,
-        **reward_parts(found.result, world.wall_reward),
-    }
+    protocol = MountainCarProtocol(max_steps=MAX_STEPS)
+    return evaluate(table, protocol, MountainCarParams(flat_goal_reward=flat_goal_reward))
 
 
 def evaluate_both(table: TabularQ) -> dict[str, float]:
     """Scores under the task's reward (table 7.1's column) and the flat goal reward."""
     task, flat = score(table, False), score(table, True)
+    task.pop("non_default")  # every cell is trained after one sweep
     return {**task, "flat_reward": flat["reward"]}
 
 
