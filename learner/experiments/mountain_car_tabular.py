@@ -272,8 +272,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--experiences",
         type=whole_number,
         default=defaults.experiences,
-        help="training experiences, in whole sweeps of one per cell (default 1e9; the "
-        "footnote's 1e10 takes about ten minutes)",
+        help="training experiences, in whole sweeps of one per cell (default 1e9, about 3 "
+        "minutes; the footnote's 1e10 took 26 on this project's 2-core machine)",
     )
     parser.add_argument("--alpha", type=float, default=defaults.alpha)
     parser.add_argument("--gamma", type=float, default=defaults.gamma)
