@@ -97,6 +97,10 @@ class TabularQ(Baseline):
         buckets = bucket_of(scaled_states, self.params.state_buckets)  # (m, ds)
         return np.ravel_multi_index(tuple(buckets.T), self.shape[: self.ds])
 
+    def state_cells(self, states: FloatArray) -> IntArray:
+        """Flattened state cell of each state row (m, ds) in state units, shape (m,)."""
+        return self._state_cells(self._scaled_states(states))
+
     def _action_cells(self, scaled_actions: FloatArray) -> IntArray:
         buckets = bucket_of(scaled_actions, self.params.action_buckets)  # (m, da)
         return np.ravel_multi_index(tuple(buckets.T), self.shape[self.ds :])
@@ -119,7 +123,7 @@ class TabularQ(Baseline):
 
     def greedy_many(self, states: FloatArray) -> BatchGreedy:
         """Exact greedy actions: the best action bucket of each state's row of the table."""
-        cells = self._state_cells(self._scaled_states(states))
+        cells = self.state_cells(states)
         rows = self.q[cells]  # (m, n_actions)
         best = np.argmax(rows, axis=1)  # ties: the lowest action bucket
         return BatchGreedy(self.action_centres[best].copy(), rows[np.arange(len(cells)), best], 1)

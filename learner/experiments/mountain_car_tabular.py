@@ -6,17 +6,18 @@ from __future__ import annotations
 import argparse
 import math
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
 
-from learner.baselines.tabular import TabularParams, TabularQ, bucket_of
+from learner.baselines.tabular import TabularParams, TabularQ
 from learner.experiments.benches import Bench
 from learner.experiments.mountain_car import MountainCarProtocol, evaluate
 from learner.experiments.optimal import TABLE_7_1_Q_LEARNING, step_batch, summary_figures
-from learner.types import FloatArray, IntArray
+from learner.types import FloatArray
 from sim.mountain_car import MountainCarParams
 
 # The footnote's table: "Each state variable was discretized into 100 buckets, for a total of
@@ -127,22 +128,15 @@ class CellSampler:
         return x, v, a
 
 
-def state_cells(table: TabularQ, x: FloatArray, v: FloatArray) -> IntArray:
-    """The table's state cell of each (x, v), in any shape (as TabularQ's own lookup)."""
-    n = table.params.state_buckets
-    span = table.span
-    bx = bucket_of((x - table.low[0]) / span[0], n)
-    bv = bucket_of((v - table.low[1]) / span[1], n)
-    return bx * n + bv
-
-
 def sweep(
     table: TabularQ, sampler: CellSampler, world: MountainCarParams, rng: np.random.Generator
 ) -> None:
     """One experience for every cell, and its Q-learning update, all from the table as it was."""
     x, v, a = sampler.sample(rng)
     step = step_batch(world, x, v, a)
-    best_next = table.q.max(axis=1)[state_cells(table, step.position, step.velocity)]
+    next_states = np.column_stack([step.position.ravel(), step.velocity.ravel()])
+    next_cells = table.state_cells(next_states).reshape(step.position.shape)
+    best_next = table.q.max(axis=1)[next_cells]
     target = step.reward + table.params.gamma * np.where(step.terminated, 0.0, best_next)
     table.q += table.params.alpha * (target - table.q)
     table.visited[:] = True
@@ -178,7 +172,9 @@ class TrainingResult(NamedTuple):
     seconds: float
 
 
-def train(config: TabularConfig, seed: int, report: Any = print) -> TrainingResult:
+def train(
+    config: TabularConfig, seed: int, report: Callable[[str], None] = print
+) -> TrainingResult:
     """Sweep the table, evaluating at the checkpoints; ``report`` gets progress lines."""
     world = training_world(config)
     table = make_table(config, world)

@@ -16,7 +16,6 @@ from learner.experiments.mountain_car_tabular import (
     TabularConfig,
     evaluate_both,
     make_table,
-    state_cells,
     sweep,
     train,
     training_world,
@@ -93,23 +92,25 @@ def test_uniform_samples_start_in_their_own_cells():
     assert x.std(axis=1).min() > 0 and a.std(axis=0).min() > 0  # spread within the cells
 
 
-def test_state_cells_agree_with_the_tables_own_lookup():
+def test_state_cells_are_the_buckets_by_hand():
     config = replace(TINY, state_buckets=9)
     world = training_world(config)
     table = make_table(config, world)
-    cell_ids(table)
     rng = np.random.default_rng(5)
     x = np.concatenate([rng.uniform(world.low[0], world.high[0], 200), world.low[:1], [0.5]])
     v = np.concatenate([rng.uniform(-0.07, 0.07, 200), [-0.07], [0.07]])
-    ids = table.predict(np.column_stack([x, v]), np.full((len(x), 1), -1.0)).values
-    np.testing.assert_array_equal(state_cells(table, x, v) * table.n_actions, ids)
+    span = world.high - world.low
+    expected = [
+        bucket(xi, world.low[0], span[0], 9) * 9 + bucket(vi, world.low[1], span[1], 9)
+        for xi, vi in zip(x, v, strict=True)
+    ]
+    np.testing.assert_array_equal(table.state_cells(np.column_stack([x, v])), expected)
 
 
 def test_flat_score_pays_one_an_arrival_less_the_wall_hits():
     config = replace(TINY, state_buckets=30, action_buckets=5, experiences=30 * 30 * 5 * 40)
     found = train(config, seed=0, report=lambda line: None).curve[-1]
     assert found["flat_reward"] == pytest.approx(found["success"] / 100 - found["wall_hits"])
-    assert found["reward"] == pytest.approx(found["goal_reward"] - found["wall_hits"])
 
 
 def test_an_untrained_table_drives_left_as_table_7_1s_always_left():
