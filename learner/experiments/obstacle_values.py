@@ -244,10 +244,14 @@ def checks(points: list[dict[str, Any]]) -> dict[str, float]:
     return {key: float(np.mean([s[key] for s in per_seed])) for key in per_seed[0]}
 
 
+def checkpoint_name(runs: int) -> str:
+    return "after phase one" if runs == 0 else f"after {runs} phase-two runs"
+
+
 def print_summary(summary: list[dict[str, Any]], learner: str) -> None:
     for row in summary:
         c = row["checks"]
-        print(f"\nafter {row['runs']} phase-two runs ({learner}):")
+        print(f"\n{checkpoint_name(row['runs'])} ({learner}):")
         print(
             f"  7.21 clear: best action {c['best_clear_action']:+.2f} (the text: close to 0); "
             f"confident {100 * np.mean(row['clear_confident']):.0f} % of the curve"
@@ -313,7 +317,7 @@ def plot_figures(summary: list[dict[str, Any]], path: str | Path, title: str) ->
     for axis, x, key, xlabel, ylabel, name in panels:
         for row in summary:
             mean, half = np.asarray(row[key]), np.asarray(row[f"{key}_ci"])
-            axis.plot(x, mean, label=f"after {row['runs']} phase-two runs")
+            axis.plot(x, mean, label=checkpoint_name(row["runs"]))
             axis.fill_between(x, mean - half, mean + half, alpha=0.2)
         axis.set_xlabel(xlabel)
         axis.set_ylabel(ylabel)
