@@ -45,6 +45,7 @@ from learner.hedger import Hedger, Source
 from learner.jaql import Phase
 from learner.types import FloatArray
 from sim.obstacles import ObstaclesEnv
+from sim.policies.homing import OracleHomingController
 
 GOAL_DISTANCE = 2.0
 """[m] Every probe: the robot this far from the goal, pointing straight at it (7.4.3)."""
@@ -151,6 +152,23 @@ def figures(hedger: Hedger, env: ObstaclesEnv, scans: int) -> dict[str, Any]:
         "greedy_by_bearing": [
             greedy_turn(hedger, probe_views(env, at_bearing(float(b)), scans)) for b in BEARINGS
         ],
+    }
+
+
+def oracle_figures() -> dict[str, Any]:
+    """The true-pose oracle's turn at every probe (it reads the world, not the views): the
+    reference the learner's greedy turns are drawn against."""
+    env = ObstaclesEnv(n_obstacles=1)
+    env.reset(seed=0)
+    oracle = OracleHomingController(env)
+
+    def turn(probe: Probe) -> float:
+        return float(oracle(probe_views(env, probe, 1)[0])[0])
+
+    return {
+        "turn_clear": abs(turn(NOTHING_IN_VIEW)),
+        "turn_by_distance": [abs(turn(straight_ahead(float(d)))) for d in DISTANCES],
+        "greedy_by_bearing": [turn(at_bearing(float(b))) for b in BEARINGS],
     }
 
 
@@ -286,8 +304,30 @@ def print_summary(summary: list[dict[str, Any]], learner: str) -> None:
         )
 
 
-def plot_figures(summary: list[dict[str, Any]], path: str | Path, title: str) -> None:
-    """Figures 7.21 (clear, blocked), 7.22 and 7.23, one line per checkpoint, as PNG."""
+def print_oracle(oracle: dict[str, Any]) -> None:
+    distances = " ".join(
+        f"{d:.1f}:{g:.2f}"
+        for d, g in zip(DISTANCES, oracle["turn_by_distance"], strict=True)
+        if round(d * 10) % 3 == 2
+    )
+    bearings = " ".join(
+        f"{b}:{g:+.2f}"
+        for b, g in zip(BEARINGS, oracle["greedy_by_bearing"], strict=True)
+        if b % 30 == 0
+    )
+    print("\nthe true-pose oracle at the same probes:")
+    print(f"  7.22 |turn| by distance [m]: {distances}; nothing in view {oracle['turn_clear']:.2f}")
+    print(f"  7.23 turn by bearing [deg]: {bearings}")
+
+
+def plot_figures(
+    summary: list[dict[str, Any]],
+    path: str | Path,
+    title: str,
+    oracle: dict[str, Any] | None = None,
+) -> None:
+    """Figures 7.21 (clear, blocked), 7.22 and 7.23, one line per checkpoint (and the
+    oracle's turns, dashed), as PNG."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -319,12 +359,15 @@ def plot_figures(summary: list[dict[str, Any]], path: str | Path, title: str) ->
             mean, half = np.asarray(row[key]), np.asarray(row[f"{key}_ci"])
             axis.plot(x, mean, label=checkpoint_name(row["runs"]))
             axis.fill_between(x, mean - half, mean + half, alpha=0.2)
+        if oracle is not None and key in oracle:
+            axis.plot(x, oracle[key], "k--", lw=1, label="true-pose oracle")
         axis.set_xlabel(xlabel)
         axis.set_ylabel(ylabel)
         axis.set_title(name, fontsize=9)
         axis.grid(alpha=0.3)
     axes[3].axhline(0.0, color="grey", lw=0.8)
     axes[0].legend(fontsize=8)
+    axes[3].legend(fontsize=8)
     figure.suptitle(title, fontsize=10)
     figure.tight_layout()
     Path(path).parent.mkdir(parents=True, exist_ok=True)
@@ -382,13 +425,15 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         ]
         per_seed = [future.result() for future in futures]
     summary = summarize(per_seed)
+    oracle = oracle_figures()
     print_summary(summary, args.learner)
+    print_oracle(oracle)
     if args.plot:
         title = (
             f"One obstacle, {args.learner}, 2 m from the goal facing it ({args.seeds} seeds, "
             "95 % bands)"
         )
-        plot_figures(summary, args.plot, title)
+        plot_figures(summary, args.plot, title, oracle)
     seconds = time.perf_counter() - start
     print(f"{seconds:.0f} s")
     return {
@@ -398,6 +443,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             "bearings_degrees": BEARINGS.tolist(),
         },
         "checkpoints": summary,
+        "oracle": oracle,
         "per_seed": per_seed,
         "seconds": seconds,
         "config": {"seeds": args.seeds, "scans": args.scans, "at": at, **asdict(protocol)},

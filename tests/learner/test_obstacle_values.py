@@ -19,6 +19,7 @@ from learner.experiments.obstacle_values import (
     check_arguments,
     checks,
     greedy_turn,
+    oracle_figures,
     probe_views,
     straight_ahead,
 )
@@ -186,6 +187,7 @@ def test_cli_writes_the_three_figures(tmp_path, capsys):
         assert all(0.0 <= a <= 1.0 for a in row["turn_by_distance"])
         assert len(row["greedy_by_bearing"]) == len(BEARINGS)
         assert all(-1.0 <= a <= 1.0 for a in row["greedy_by_bearing"])
+    assert len(figures["oracle"]["greedy_by_bearing"]) == len(BEARINGS)
     seed = figures["per_seed"][0]
     assert figures["checkpoints"][0]["clear"] == seed[0]["clear"]  # one seed: the mean is it
     assert figures["config"]["demonstrations"] == 2 and figures["config"]["n_obstacles"] == 1
@@ -196,3 +198,16 @@ def test_cli_writes_the_three_figures(tmp_path, capsys):
 def test_cli_bad_scans_exits_2(capsys):
     assert main(["bench", "obstacle-values", "--scans", "0"]) == 2
     assert "--scans" in capsys.readouterr().err
+
+
+def test_the_oracle_reference_follows_its_tangent_rule():
+    oracle = oracle_figures()
+    assert oracle["turn_clear"] == 0.0  # nothing to avoid: it faces the goal already
+    by_distance = dict(zip(DISTANCES.tolist(), oracle["turn_by_distance"], strict=True))
+    # 50 cm ahead the safe tangent lies arcsin(safe / 0.5) off the goal: times gain 2, > 1
+    assert by_distance[0.5] == 1.0
+    # beyond 1.5 m the rule ignores the cylinder
+    assert by_distance[1.6] == by_distance[1.8] == 0.0
+    by_bearing = dict(zip(BEARINGS.tolist(), oracle["greedy_by_bearing"], strict=True))
+    assert by_bearing[80] == 1.0 and by_bearing[100] == -1.0  # away from the cylinder's side
+    assert by_bearing[0] == pytest.approx(0.0, abs=1e-9)  # beside the robot: no turn
