@@ -21,7 +21,7 @@ from learner.experiments.mountain_car import (
     make_hedger,
 )
 from learner.experiments.runner import run_learning_episode
-from learner.experiments.statistics import PERCENTAGES, curve_summary, mean_ci
+from learner.experiments.statistics import PERCENTAGES, curve_summary, mean_ci, save_figure
 from learner.hedger import HedgerParams
 from learner.jaql import JaqlAgent, JaqlParams, Phase
 from sim.mountain_car import MountainCarEnv
@@ -436,7 +436,7 @@ def plot_effects(effects: dict[str, dict[str, dict]], path: str | Path, title: s
         ax.set_xticks(x, ticks)
         ax.set_title(metric + (" %" if metric in PERCENTAGES else ""))
     axes[0].legend(fontsize="small")
-    _save(figure, path, title)
+    save_figure(figure, path, title)
 
 
 def plot_comparisons(comparisons: dict[str, dict], path: str | Path, title: str) -> None:
@@ -461,16 +461,7 @@ def plot_comparisons(comparisons: dict[str, dict], path: str | Path, title: str)
             ax.set_title(f"{name}: {metric}" + (" %" if metric in PERCENTAGES else ""))
             ax.set_xlabel("phase-two training runs")
         axes[row][0].legend(fontsize="small")
-    _save(figure, path, title)
-
-
-def _save(figure: Any, path: str | Path, title: str) -> None:
-    plt = _pyplot()
-    figure.suptitle(title)
-    figure.tight_layout()
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=100)
-    plt.close(figure)
+    save_figure(figure, path, title)
 
 
 def curves_path(path: str | Path) -> Path:

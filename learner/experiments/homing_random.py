@@ -46,7 +46,7 @@ import numpy as np
 from scipy import stats
 
 from learner.experiments.benches import Bench
-from learner.experiments.statistics import mean_ci
+from learner.experiments.statistics import mean_ci, save_figure
 from sim.obstacles import ObstaclesParams
 from sim.types import FloatArray
 
@@ -460,10 +460,7 @@ def plot_figure(
         f"Homing with random actions: {protocol.runs} runs per point, "
         f"up to {protocol.max_days:g} simulated days"
     )
-    figure.tight_layout()
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=100)
-    plt.close(figure)
+    save_figure(figure, path)
 
 
 # ---- the bench ----------------------------------------------------------------------------

@@ -21,6 +21,7 @@ from learner.experiments.mountain_car import (
 )
 from learner.experiments.optimal import GreedyPolicy, ValueIterationConfig, optimal_policy
 from learner.experiments.runner import GreedyStep, evaluate_greedy, run_learning_episode
+from learner.experiments.statistics import save_figure
 from learner.jaql import Phase, ValueFunction
 from learner.types import FloatArray, IntArray
 from sim.mountain_car import EVALUATION_STARTS, MountainCarEnv
@@ -252,11 +253,7 @@ def plot_comparison(points: list[dict[str, Any]], path: str | Path, title: str) 
         right.set_xlabel("force")
         right.set_ylabel("Q minus its maximum")
         right.legend(fontsize=8)
-    figure.suptitle(title)
-    figure.tight_layout()
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=100)
-    plt.close(figure)
+    save_figure(figure, path, title)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

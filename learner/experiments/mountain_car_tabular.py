@@ -17,6 +17,7 @@ from learner.baselines.tabular import TabularParams, TabularQ
 from learner.experiments.benches import Bench
 from learner.experiments.mountain_car import MountainCarProtocol, evaluate
 from learner.experiments.optimal import TABLE_7_1_Q_LEARNING, step_batch, summary_figures
+from learner.experiments.statistics import save_figure
 from learner.types import FloatArray
 from sim.mountain_car import MountainCarParams
 
@@ -245,10 +246,7 @@ def plot_training(result: TrainingResult, config: TabularConfig, path: str | Pat
     right.set_xlabel("position x")
     right.set_ylabel("velocity v")
     right.set_title("greedy action of the final table")
-    figure.tight_layout()
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=100)
-    plt.close(figure)
+    save_figure(figure, path)
 
 
 def whole_number(text: str) -> int:

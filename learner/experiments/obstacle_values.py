@@ -40,7 +40,7 @@ from learner.experiments.robot_tasks import (
     obstacles_setup,
 )
 from learner.experiments.runner import run_learning_episode
-from learner.experiments.statistics import mean_ci
+from learner.experiments.statistics import mean_ci, save_figure
 from learner.hedger import Hedger, Source
 from learner.jaql import Phase
 from learner.types import FloatArray
@@ -368,11 +368,7 @@ def plot_figures(
     axes[3].axhline(0.0, color="grey", lw=0.8)
     axes[0].legend(fontsize=8)
     axes[3].legend(fontsize=8)
-    figure.suptitle(title, fontsize=10)
-    figure.tight_layout()
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=100)
-    plt.close(figure)
+    save_figure(figure, path, title)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -16,6 +16,7 @@ import numpy.typing as npt
 from learner.experiments.benches import Bench
 from learner.experiments.evaluation import EvaluationSummary, reward_parts, summarize
 from learner.experiments.fixed_policies import MAX_STEPS, TABLE_7_1, run_on_grid
+from learner.experiments.statistics import save_figure
 from learner.types import BoolArray, FloatArray, IntArray
 from sim.mountain_car import MountainCarParams
 
@@ -433,10 +434,7 @@ def plot_solutions(rows: list[OptimalRow], config: ValueIterationConfig, path: s
         f"Mountain-car value iteration: {config.grid} x {config.grid} grid, "
         f"{config.actions} actions, gamma {config.gamma:g}, bilinear interpolation"
     )
-    figure.tight_layout()
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=100)
-    plt.close(figure)
+    save_figure(figure, path)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

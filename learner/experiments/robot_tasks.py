@@ -42,7 +42,7 @@ import numpy as np
 from learner.experiments.benches import Bench
 from learner.experiments.robot_worlds import run_policy
 from learner.experiments.runner import evaluate_greedy, run_learning_episode
-from learner.experiments.statistics import mean_ci
+from learner.experiments.statistics import mean_ci, save_figure
 from learner.hedger import Hedger, HedgerParams
 from learner.jaql import JaqlAgent, JaqlParams, Phase
 from sim.corridor import EVALUATION_STARTS as CORRIDOR_STARTS
@@ -396,11 +396,7 @@ def plot_summary(
         if figures["mean_steps"] is not None:
             axes[0].axhline(figures["mean_steps"], color=colour, linewidth=1, label=label)
     axes[0].legend(fontsize=7)
-    figure.suptitle(title)
-    figure.tight_layout()
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=100)
-    plt.close(figure)
+    save_figure(figure, path, title)
 
 
 # ---- the benches ----------------------------------------------------------------------

@@ -48,6 +48,18 @@ def print_curve(summary: list[dict[str, Any]], reference: str) -> None:
     print(f"dissertation: {reference}")
 
 
+def save_figure(figure: Any, path: str | Path, title: str | None = None) -> None:
+    """Title the figure, lay it out, write it as PNG (making the folder) and free it."""
+    import matplotlib.pyplot as plt
+
+    if title is not None:
+        figure.suptitle(title)
+    figure.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=100)
+    plt.close(figure)
+
+
 def plot_curves(summary: list[dict[str, Any]], path: str | Path, title: str) -> None:
     """One panel per metric, mean with its 95 % band, as PNG."""
     import matplotlib
@@ -68,8 +80,4 @@ def plot_curves(summary: list[dict[str, Any]], path: str | Path, title: str) -> 
         ax.fill_between(runs, low, high, color="tab:blue", alpha=0.25)
         ax.set_xlabel("phase-two training runs")
         ax.set_title(metric.replace("_", "-"))
-    figure.suptitle(title)
-    figure.tight_layout()
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=100)
-    plt.close(figure)
+    save_figure(figure, path, title)
