@@ -95,7 +95,10 @@ def probe_views(env: ObstaclesEnv, probe: Probe, scans: int) -> FloatArray:
     """``scans`` observations, shape (scans, 4), of the robot 2 m west of the goal facing it
     (pose (-2, 0, 0), goal at the origin) with the cylinder placed relative to it."""
     if env.params.n_obstacles != 1:
-        raise ValueError(f"the probes need the one-obstacle world, got {env.params.n_obstacles}")
+        raise ValueError(
+            f"the probes need the one-obstacle world, got n_obstacles={env.params.n_obstacles}; "
+            "build it with ObstaclesEnv(n_obstacles=1)"
+        )
     pose = [-GOAL_DISTANCE, 0.0, 0.0]
     cylinder = [pose[0] + probe.ahead, probe.left]
     first, _ = env.reset(options={"pose": pose, "goal": [0.0, 0.0], "obstacles": [cylinder]})
@@ -138,17 +141,18 @@ def figures(hedger: Hedger, env: ObstaclesEnv, scans: int) -> dict[str, Any]:
     clear, clear_confident = action_values(hedger, clear_views)
     blocked_views = probe_views(env, straight_ahead(NEAR_OBSTACLE), scans)
     blocked, blocked_confident = action_values(hedger, blocked_views)
+    clear_turns = greedy_turns(hedger, clear_views)
     return {
         "clear": clear.tolist(),
         "clear_confident": clear_confident.tolist(),
         "blocked": blocked.tolist(),
         "blocked_confident": blocked_confident.tolist(),
         "blocked_features": blocked_views.mean(axis=0).tolist(),
-        "greedy_clear": greedy_turn(hedger, clear_views),
+        "greedy_clear": float(np.mean(clear_turns)),
         "turn_by_distance": [
             turn_size(hedger, probe_views(env, straight_ahead(float(d)), scans)) for d in DISTANCES
         ],
-        "turn_clear": turn_size(hedger, clear_views),
+        "turn_clear": float(np.mean(np.abs(clear_turns))),
         "greedy_by_bearing": [
             greedy_turn(hedger, probe_views(env, at_bearing(float(b)), scans)) for b in BEARINGS
         ],
