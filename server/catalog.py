@@ -20,6 +20,7 @@ from learner.baselines import (
     TabularParams,
     TabularQ,
 )
+from learner.experiments.line_car import LineCarProtocol
 from learner.experiments.mountain_car import LEARNERS as MOUNTAIN_CAR_LEARNERS
 from learner.experiments.mountain_car import MountainCarProtocol
 from learner.hedger import Hedger, HedgerParams
@@ -101,6 +102,7 @@ CORRIDOR_SIZE = [
 ]
 
 _MOUNTAIN_CAR_PROTOCOL = MountainCarProtocol()
+_LINE_CAR_PROTOCOL = LineCarProtocol()
 _MOUNTAIN_CAR_HEDGER = MOUNTAIN_CAR_LEARNERS["hedger"]
 
 WORLDS: dict[str, WorldSpec] = {
@@ -151,8 +153,15 @@ WORLDS: dict[str, WorldSpec] = {
         build=_line_car,
         drivers={"optimal": lambda env, rng: optimal_line_car_action},
         fallback=None,
-        defaults={"alpha": 0.2, "gamma": 0.99, "epsilon": 0.1, "sigma": 0.1},
-        hedger={"k": 10, "horizon": 200},
+        # The bench's settings (learner/experiments/line_car.py), read from there.
+        defaults={
+            "alpha": _LINE_CAR_PROTOCOL.alpha,
+            "gamma": _LINE_CAR_PROTOCOL.gamma,
+            "epsilon": _LINE_CAR_PROTOCOL.epsilon,
+            "sigma": _LINE_CAR_PROTOCOL.sigma,
+            "prefer_confident": _LINE_CAR_PROTOCOL.prefer_confident,
+        },
+        hedger={"k": _LINE_CAR_PROTOCOL.k, "horizon": _LINE_CAR_PROTOCOL.max_steps},
         evaluation=lambda _: [{"state": list(START_STATE)}],
         demonstration_start=lambda _: {"state": list(START_STATE)},
     ),

@@ -33,6 +33,7 @@ TABLE_7_3: dict[str, tuple[float, float]] = {
 """Table 7.3's learners after 50 training runs (Santamaria, Sutton and Ram's three, and JAQL)."""
 
 SIGMAS = 3  # table 7.3's error bounds are three standard deviations of the sample
+MIN_K = 5  # algorithm 7's least k: the input dimension (p, v, a) plus 2
 
 
 @dataclass(frozen=True)
@@ -46,6 +47,8 @@ class LineCarProtocol:
     alpha: float = 0.2
     epsilon: float = 0.1  # exploration probability (ours)
     sigma: float = 0.1  # [m/s^2] std of the noise on an exploratory action (ours)
+    k: int = 30  # LWR neighbours (ours: 7.2 does not say; see make_hedger)
+    prefer_confident: bool = True  # confident values first in the greedy search (ours)
 
     def __post_init__(self) -> None:
         if self.runs < 1 or self.evaluate_every < 1 or self.max_steps < 1:
@@ -53,6 +56,8 @@ class LineCarProtocol:
                 f"runs, evaluate_every and max_steps must be >= 1, got {self.runs}, "
                 f"{self.evaluate_every} and {self.max_steps}"
             )
+        if self.k < MIN_K:
+            raise ValueError(f"k must be >= {MIN_K} (the inputs (p, v, a) plus 2), got {self.k}")
 
 
 def make_hedger(env: LineCarEnv, protocol: LineCarProtocol) -> Hedger:
@@ -61,10 +66,19 @@ def make_hedger(env: LineCarEnv, protocol: LineCarProtocol) -> Hedger:
     The rewards are all negative: the Q bounds always include the terminal value 0, so the
     observed reward range works (no declared bounds), and the horizon gives the n-step
     bound; the -50 exit widens Q_min once it has been seen.
+
+    k = 30 and ``prefer_confident`` are ours, chosen on seeds 0-9 (README). Every line-car
+    value is negative, so the default 0 for an unsure action is the best value a state can
+    have: as printed, algorithm 9 then picks unsure pushes, and a traced run that left the
+    box did so. With k = 10 the confident values near the edge swung between -0.5 and -23
+    across the actions.
     """
-    dims = env.observation_space.shape[0] + env.action_space.shape[0]
     params = HedgerParams(
-        k=max(10, dims + 2), alpha=protocol.alpha, gamma=protocol.gamma, horizon=protocol.max_steps
+        k=protocol.k,
+        alpha=protocol.alpha,
+        gamma=protocol.gamma,
+        horizon=protocol.max_steps,
+        prefer_confident=protocol.prefer_confident,
     )
     space, actions = env.observation_space, env.action_space
     return Hedger(space.low, space.high, actions.low, actions.high, params)
@@ -163,15 +177,32 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--evaluate-every", type=int, default=1, help="training runs between evaluations"
     )
+    parser.add_argument("--k", type=int, default=LineCarProtocol.k, help="LWR neighbours")
+    parser.add_argument(
+        "--prefer-confident",
+        action=argparse.BooleanOptionalAction,
+        default=LineCarProtocol.prefer_confident,
+        help="rank confident values above unsure ones in the greedy search (off: algorithm 9 "
+        "as printed)",
+    )
     parser.add_argument("--plot", metavar="PATH", help="write the learning curves as PNG")
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
     if args.seeds < 1 or args.workers < 1:
         raise ValueError(f"--seeds and --workers must be >= 1, got {args.seeds}, {args.workers}")
-    protocol = LineCarProtocol(runs=args.runs, evaluate_every=args.evaluate_every)
+    protocol = LineCarProtocol(
+        runs=args.runs,
+        evaluate_every=args.evaluate_every,
+        k=args.k,
+        prefer_confident=args.prefer_confident,
+    )
     start = time.perf_counter()
-    print(f"line-car, {args.seeds} seed(s) x {args.runs} training runs", flush=True)
+    print(
+        f"line-car, {args.seeds} seed(s) x {args.runs} training runs, k = {protocol.k}, "
+        f"prefer_confident {protocol.prefer_confident}",
+        flush=True,
+    )
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         futures = [pool.submit(run_seed, seed, protocol, True) for seed in range(args.seeds)]
         curves = [future.result() for future in futures]

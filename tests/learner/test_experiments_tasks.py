@@ -35,10 +35,14 @@ STAND_STILL = -10.0  # line-car: a = 0 from p = 1 for 200 steps pays -(1^2) * 0.
 @pytest.mark.slow
 def test_line_car_learning_keeps_the_car_in_the_box():
     # Over four seeds, not one: learning is noisy this early (measured after 6 runs: seeds 0,
-    # 2 and 3 stay in the box, seed 1 does not yet; 2 and 3 also beat standing still).
+    # 2 and 3 stay in the box, seed 1 does not yet; 2 and 3 also beat standing still). This
+    # early, HEDGER as printed (k = 10, no prefer_confident) learns fastest; the bench's
+    # k = 30 keeps 2 of these 4 seeds in the box after 6 runs, and all of seeds 0-9 from
+    # run 30 on (README).
     stayed = better = 0
     for seed in range(4):
-        curve = run_seed(seed, LineCarProtocol(runs=6, evaluate_every=6))
+        protocol = LineCarProtocol(runs=6, evaluate_every=6, k=10, prefer_confident=False)
+        curve = run_seed(seed, protocol)
         before, after = curve[0], curve[-1]
         # Greedy on an empty value function drives the car out of the box (the -50 exit).
         assert before["steps"] < 200 and before["reward"] < -50
@@ -198,3 +202,8 @@ def test_obstacles_bench_runs_and_writes_its_figures(tmp_path, capsys):
     oracle = figures["references"]["oracle (true pose), 10 evaluation starts"]
     assert oracle["success"] == 100.0
     assert "reached goal" in capsys.readouterr().out
+
+
+def test_line_car_k_below_the_inputs_plus_two_is_refused():
+    with pytest.raises(ValueError, match="k must be >= 5"):
+        LineCarProtocol(k=4)

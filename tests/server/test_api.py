@@ -55,9 +55,10 @@ def test_sessions_take_the_protocol_defaults_and_the_persons_choices(new_session
     assert tuple(car[name] for name in figures) == (0.3, 1.0, 0.99, 30, True)
     robot = new_session("obstacles", n_obstacles=2, alpha=0.3)["parameters"]
     assert (robot["gamma"], robot["n_obstacles"], robot["alpha"]) == (0.9, 2, 0.3)
-    assert (
-        robot["prefer_confident"] and not new_session("line-car")["parameters"]["prefer_confident"]
-    )
+    assert robot["prefer_confident"]
+    line = new_session("line-car")["parameters"]
+    assert (line["k"], line["prefer_confident"], line["epsilon"]) == (30, True, 0.1)
+    assert not new_session("corridor", prefer_confident=False)["parameters"]["prefer_confident"]
 
 
 @pytest.mark.parametrize(
