@@ -23,7 +23,7 @@ import math
 import time
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -408,10 +408,9 @@ def check_arguments(args: argparse.Namespace) -> None:
 def run(args: argparse.Namespace) -> dict[str, Any]:
     check_arguments(args)
     at = sorted(args.at)
-    protocol = replace(
-        obstacles_protocol(1), learner=args.learner, demonstrations=args.demonstrations
+    protocol = obstacles_protocol(
+        1, learner=args.learner, demonstrations=args.demonstrations, runs=max(at)
     )
-    protocol = replace(protocol, runs=max(at))
     start = time.perf_counter()
     print(
         f"obstacle values, {args.learner}: {args.seeds} seed(s) x ({protocol.demonstrations} "
