@@ -43,6 +43,7 @@ from learner.experiments.runner import run_learning_episode
 from learner.experiments.statistics import mean_ci, save_figure
 from learner.hedger import Hedger, Source
 from learner.jaql import Phase
+from learner.show_and_tell import mark_observations
 from learner.types import FloatArray
 from sim.obstacles import ObstaclesEnv
 from sim.policies.homing import OracleHomingController
@@ -91,19 +92,22 @@ def at_bearing(bearing_degrees: float, distance: float = NEAR_OBSTACLE) -> Probe
 NOTHING_IN_VIEW = Probe(-HIDDEN_BEHIND, 0.0)
 
 
-def probe_views(env: ObstaclesEnv, probe: Probe, scans: int) -> FloatArray:
-    """``scans`` observations, shape (scans, 4), of the robot 2 m west of the goal facing it
-    (pose (-2, 0, 0), goal at the origin) with the cylinder placed relative to it."""
-    if env.params.n_obstacles != 1:
-        raise ValueError(
-            f"the probes need the one-obstacle world, got n_obstacles={env.params.n_obstacles}; "
-            "build it with ObstaclesEnv(n_obstacles=1)"
-        )
-    pose = [-GOAL_DISTANCE, 0.0, 0.0]
-    cylinder = [pose[0] + probe.ahead, probe.left]
-    first, _ = env.reset(options={"pose": pose, "goal": [0.0, 0.0], "obstacles": [cylinder]})
-    views = [first] + [env.features_of(env.sense())[0] for _ in range(scans - 1)]
-    return np.array(views)
+ROBOT_POSE = (-GOAL_DISTANCE, 0.0, 0.0)
+"""Every probe's pose: 2 m west of the goal (at the origin), facing it."""
+
+
+def layout(probe: Probe) -> dict[str, Any]:
+    """Reset options of the one-obstacle world for a probe, beyond the robot's pose."""
+    cylinder = [ROBOT_POSE[0] + probe.ahead, ROBOT_POSE[1] + probe.left]
+    return {"goal": [0.0, 0.0], "obstacles": [cylinder]}
+
+
+def probe_views(probe: Probe, scans: int, rng: np.random.Generator) -> FloatArray:
+    """``scans`` observations, shape (scans, 4), of the probe's layout through the world's
+    own laser and algorithm 10 (show-and-tell's views of a place, 5.5.3)."""
+    return mark_observations(
+        lambda: ObstaclesEnv(n_obstacles=1), ROBOT_POSE, scans, rng=rng, options=layout(probe)
+    )
 
 
 def action_values(hedger: Hedger, views: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -134,12 +138,12 @@ def turn_size(hedger: Hedger, views: FloatArray) -> float:
     return float(np.mean(np.abs(greedy_turns(hedger, views))))
 
 
-def figures(hedger: Hedger, env: ObstaclesEnv, scans: int) -> dict[str, Any]:
+def figures(hedger: Hedger, scans: int, rng: np.random.Generator) -> dict[str, Any]:
     """Figures 7.21-7.23 for one learner: Q curves clear and blocked, the greedy action
     against distance (and with nothing in view) and against bearing."""
-    clear_views = probe_views(env, NOTHING_IN_VIEW, scans)
+    clear_views = probe_views(NOTHING_IN_VIEW, scans, rng)
     clear, clear_confident = action_values(hedger, clear_views)
-    blocked_views = probe_views(env, straight_ahead(NEAR_OBSTACLE), scans)
+    blocked_views = probe_views(straight_ahead(NEAR_OBSTACLE), scans, rng)
     blocked, blocked_confident = action_values(hedger, blocked_views)
     clear_turns = greedy_turns(hedger, clear_views)
     return {
@@ -150,11 +154,11 @@ def figures(hedger: Hedger, env: ObstaclesEnv, scans: int) -> dict[str, Any]:
         "blocked_features": blocked_views.mean(axis=0).tolist(),
         "greedy_clear": float(np.mean(clear_turns)),
         "turn_by_distance": [
-            turn_size(hedger, probe_views(env, straight_ahead(float(d)), scans)) for d in DISTANCES
+            turn_size(hedger, probe_views(straight_ahead(float(d)), scans, rng)) for d in DISTANCES
         ],
         "turn_clear": float(np.mean(np.abs(clear_turns))),
         "greedy_by_bearing": [
-            greedy_turn(hedger, probe_views(env, at_bearing(float(b)), scans)) for b in BEARINGS
+            greedy_turn(hedger, probe_views(at_bearing(float(b)), scans, rng)) for b in BEARINGS
         ],
     }
 
@@ -163,11 +167,11 @@ def oracle_figures() -> dict[str, Any]:
     """The true-pose oracle's turn at every probe (it reads the world, not the views): the
     reference the learner's greedy turns are drawn against."""
     env = ObstaclesEnv(n_obstacles=1)
-    env.reset(seed=0)
     oracle = OracleHomingController(env)
 
     def turn(probe: Probe) -> float:
-        return float(oracle(probe_views(env, probe, 1)[0])[0])
+        observation, _ = env.reset(seed=0, options={"pose": list(ROBOT_POSE), **layout(probe)})
+        return float(oracle(observation)[0])
 
     return {
         "turn_clear": abs(turn(NOTHING_IN_VIEW)),
@@ -183,8 +187,7 @@ def train_and_probe(
     setup: Setup = obstacles_setup(seed, protocol)
     hedger = make_hedger(setup, protocol)
     agent = make_agent(setup, hedger, protocol, seed)
-    probes = ObstaclesEnv(n_obstacles=1)
-    probes.reset(seed=seed + 1)
+    probe_rng = np.random.default_rng(seed + 1)
     for _ in range(protocol.demonstrations):
         run_learning_episode(
             setup.env, agent, Phase.ONE, setup.max_steps, demonstrator=setup.demonstrator
@@ -194,7 +197,7 @@ def train_and_probe(
         if run > 0:
             run_learning_episode(setup.env, agent, Phase.TWO, setup.max_steps)
         if run in at:
-            points.append({"runs": run, "points": len(hedger), **figures(hedger, probes, scans)})
+            points.append({"runs": run, "points": len(hedger), **figures(hedger, scans, probe_rng)})
             if progress:
                 print(
                     f"  seed {seed}: figures after {run} phase-two runs ({len(hedger)} points)",

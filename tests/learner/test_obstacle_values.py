@@ -29,10 +29,8 @@ from sim.obstacles import ObstaclesEnv
 
 
 @pytest.fixture
-def world() -> ObstaclesEnv:
-    env = ObstaclesEnv(n_obstacles=1)
-    env.reset(seed=3)
-    return env
+def rng() -> np.random.Generator:
+    return np.random.default_rng(3)
 
 
 @pytest.mark.parametrize(
@@ -50,36 +48,31 @@ def test_bearings_follow_the_dissertations_convention(bearing, ahead, left):
     assert probe.left == pytest.approx(left, abs=1e-12)
 
 
-def test_views_see_the_goal_two_metres_straight_ahead(world):
-    views = probe_views(world, straight_ahead(0.8), scans=3)
+def test_views_see_the_goal_two_metres_straight_ahead(rng):
+    views = probe_views(straight_ahead(0.8), 3, rng)
     assert views.shape == (3, 4)
     np.testing.assert_allclose(views[:, 0], 2.0, atol=1e-12)  # odometry: the pose itself
     np.testing.assert_allclose(views[:, 1], math.pi / 2, atol=1e-12)
 
 
 @pytest.mark.parametrize("distance", [0.5, 1.0, 1.5])
-def test_the_laser_finds_a_cylinder_straight_ahead_where_it_was_put(world, distance):
-    views = probe_views(world, straight_ahead(distance), scans=4)
+def test_the_laser_finds_a_cylinder_straight_ahead_where_it_was_put(rng, distance):
+    views = probe_views(straight_ahead(distance), 4, rng)
     np.testing.assert_allclose(views[:, 2], distance, atol=0.05)
     np.testing.assert_allclose(views[:, 3], math.pi / 2, atol=0.06)
 
 
 @pytest.mark.parametrize("bearing", [20, 60, 120, 160])
-def test_the_laser_finds_a_cylinder_at_its_bearing(world, bearing):
-    views = probe_views(world, at_bearing(bearing), scans=4)
+def test_the_laser_finds_a_cylinder_at_its_bearing(rng, bearing):
+    views = probe_views(at_bearing(bearing), 4, rng)
     np.testing.assert_allclose(views[:, 2], 0.5, atol=0.05)
     np.testing.assert_allclose(np.degrees(views[:, 3]), bearing, atol=6.0)
 
 
-def test_nothing_in_view_is_the_worlds_no_detection_sentinel(world):
-    views = probe_views(world, NOTHING_IN_VIEW, scans=3)
-    sentinel = [world.params.detection_range, math.pi / 2]
+def test_nothing_in_view_is_the_worlds_no_detection_sentinel(rng):
+    views = probe_views(NOTHING_IN_VIEW, 3, rng)
+    sentinel = [ObstaclesEnv().params.detection_range, math.pi / 2]
     np.testing.assert_array_equal(views[:, 2:], np.tile(sentinel, (3, 1)))
-
-
-def test_the_probes_need_the_one_obstacle_world():
-    with pytest.raises(ValueError, match="one-obstacle"):
-        probe_views(ObstaclesEnv(n_obstacles=2), straight_ahead(0.5), scans=1)
 
 
 def filled_hedger(best_turn, rng: np.random.Generator, distance_range) -> Hedger:
@@ -102,24 +95,24 @@ def filled_hedger(best_turn, rng: np.random.Generator, distance_range) -> Hedger
     return hedger
 
 
-def test_the_greedy_turn_against_bearing_recovers_a_known_surface(world):
+def test_the_greedy_turn_against_bearing_recovers_a_known_surface(rng):
     def best_turn(distance, heading):
         return 0.8 * np.cos(heading)
 
     hedger = filled_hedger(best_turn, np.random.default_rng(0), (0.35, 0.65))
     for bearing in (10, 50, 90, 130, 170):
-        views = probe_views(world, at_bearing(bearing), scans=3)
+        views = probe_views(at_bearing(bearing), 3, rng)
         expected = float(np.mean(best_turn(views[:, 2], views[:, 3])))
         assert greedy_turn(hedger, views) == pytest.approx(expected, abs=0.12), bearing
 
 
-def test_the_greedy_turn_against_distance_recovers_a_known_surface(world):
+def test_the_greedy_turn_against_distance_recovers_a_known_surface(rng):
     def best_turn(distance, heading):
         return 1.1 - distance / 2
 
     hedger = filled_hedger(best_turn, np.random.default_rng(1), (0.3, 2.0))
     for distance in (0.5, 1.0, 1.4, 1.8):
-        views = probe_views(world, straight_ahead(distance), scans=3)
+        views = probe_views(straight_ahead(distance), 3, rng)
         expected = float(np.mean(best_turn(views[:, 2], views[:, 3])))
         assert greedy_turn(hedger, views) == pytest.approx(expected, abs=0.12), distance
 
