@@ -1,0 +1,83 @@
+"""The README's result tables are the benches' JSON in docs/, formatted (README, issue 4)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+README = (ROOT / "README.md").read_text(encoding="utf-8")
+
+
+def bench(name: str) -> dict:
+    return json.loads((ROOT / "docs" / f"{name}.json").read_text(encoding="utf-8"))
+
+
+def interval(point: dict, key: str, digits: int) -> str:
+    return f"{point[key]:.{digits}f} ± {point[f'{key}_ci']:.{digits}f}"
+
+
+def curve_point(name: str, runs: int) -> dict:
+    points = [p for p in bench(name)["curve"] if p["runs"] == runs]
+    if len(points) != 1:
+        raise LookupError(f"docs/{name}.json has no single evaluation at run {runs}")
+    return points[0]
+
+
+@pytest.mark.parametrize("runs", [0, 10, 20, 50, 100, 200, 300, 400, 500])
+def test_mountain_car_hedger_table_is_the_json(runs: int) -> None:
+    point = curve_point("mountain-car-hedger", runs)
+    cells = [
+        interval(point, "reward", 2),
+        interval(point, "goal_reward", 2),
+        interval(point, "wall_hits", 2),
+        interval(point, "steps", 1),
+        f"{interval(point, 'success', 1)} %",
+        f"{point['non_default']:.0f} %",
+    ]
+    assert " | ".join(cells) + " |" in README
+
+
+@pytest.mark.parametrize(
+    ("name", "runs"),
+    [
+        ("mountain-car-cmac", 500),
+        ("mountain-car-cmac", 1000),
+        ("mountain-car-cmac", 3000),
+        ("mountain-car-lwa-500", 500),
+    ],
+)
+def test_baseline_rows_are_the_json(name: str, runs: int) -> None:
+    point = curve_point(name, runs)
+    cells = [
+        str(runs),
+        interval(point, "reward", 2),
+        f"{point['goal_reward']:.2f}",
+        f"{point['wall_hits']:.2f}",
+        interval(point, "steps", 1),
+        f"{interval(point, 'success', 1)} %",
+    ]
+    assert "| " + " | ".join(cells) + " |" in README
+
+
+def test_line_car_figure_is_the_json() -> None:
+    line_car = bench("line-car")
+    figure = f"{line_car['final_mean']:.2f} ± {line_car['final_3sigma']:.2f}"
+    assert README.count(figure) >= 2  # the at-a-glance row and the line-car section
+
+
+def test_speed_table_is_the_json() -> None:
+    for case in bench("speed-bench")["cases"]:
+        ratio = case["speedup"]
+        size = f"1e{len(str(case['n'])) - 1}"
+        row = (
+            f"| {case['dims']}-D, {size} | {case['predict_per_s']:,.0f} "
+            f"({ratio['predict_per_s']:.1f}x naive) | {case['batch_predict_per_s']:,.0f} "
+            f"({ratio['batch_predict_per_s']:,.0f}x) | {case['greedy_per_s']:,.0f} "
+            f"({ratio['greedy_per_s']:.0f}x) | {case['greedy_interior_per_s']:,.0f} | "
+            f"{case['steps_per_s']:,.0f} ({ratio['steps_per_s']:.0f}x) | "
+            f"{case['memory_mb']:.1f} MB |"
+        )
+        assert row in README
