@@ -81,3 +81,21 @@ def test_speed_table_is_the_json() -> None:
             f"{case['memory_mb']:.1f} MB |"
         )
         assert row in README
+
+
+@pytest.mark.parametrize(
+    ("name", "starts"),
+    [
+        ("corridor-demo-confident", 5),
+        ("homing-confident", 10),
+        ("homing-default", 10),
+        ("obstacles1-confident", 10),
+    ],
+)
+def test_robot_task_rows_are_the_json(name: str, starts: int) -> None:
+    data = bench(name)
+    end_of_phase_one = data["config"]["demonstrations"]
+    final = data["curve"][-1]["runs"]
+    for runs in (end_of_phase_one, final):
+        point = curve_point(name, runs)
+        assert f"{interval(point, 'successes', 1)} of {starts}" in README, (name, runs)
