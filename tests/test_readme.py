@@ -89,6 +89,8 @@ def test_speed_table_is_the_json() -> None:
         ("corridor-demo-confident", 5),
         ("homing-confident", 10),
         ("homing-default", 10),
+        ("homing-default-k30", 10),
+        ("homing-default-k30-held", 10),
         ("obstacles1-confident", 10),
     ],
 )

@@ -21,7 +21,10 @@ homing after 5 joystick runs then 5 phase-two runs, 3.7 and 6.6 of 10 reach the 
 is known the robot circles). LWA's q_t inflates the values a reverse-cache sweep stores at
 gamma 0.9. Five seeds: the joystick corridor after 10 runs, 4.4 of 5 with
 ``hedger-confident`` (LWA as printed, seed 0: none); one obstacle after 15 + 20 runs, 6.6 of
-10 with it and 4.0 with ``hedger-default``. The example-policy
+10 with it and 4.0 with ``hedger-default``. ``--learner hedger-default-k30`` (the default
+value, confident values first and k = 30) takes homing to 9.65 of 10 after the 5 joystick
+runs and 8.9 after 5 phase-two runs over 20 seeds, against 8.25 and 6.95 with k = 10; on one
+obstacle it falls from 3.0 of 10 after phase one to 0.6 after phase two. The example-policy
 corridor learns with neither: its actions are nearly a function of the bearing, so the
 neighbours lie on a thin slab and almost every query falls outside the hull.
 """
@@ -66,6 +69,10 @@ LEARNERS: dict[str, dict[str, Any]] = {
     "hedger": {},  # every feature on (7.3, 7.4): LWA answers unsure predictions
     "hedger-default": {"use_lwa": False},  # unsure predictions get the default value 0
     "hedger-confident": {"prefer_confident": True},  # unsure values never win the search
+    # Homing's learner: the constant default, confident values first, and k = 30 (as
+    # mountain-car and line-car). Chosen on seeds 0-9, checked on 10-19 (README); on the
+    # obstacle tasks it does worse than hedger-confident.
+    "hedger-default-k30": {"use_lwa": False, "prefer_confident": True, "k": 30},
 }
 """HEDGER variants: overrides of HedgerParams."""
 
@@ -410,6 +417,13 @@ def add_common_arguments(parser: argparse.ArgumentParser, runs: int) -> None:
         "--evaluate-every", type=int, default=5, help="runs between evaluations, in both phases"
     )
     parser.add_argument("--seeds", type=int, default=5, help="independent experiments")
+    parser.add_argument(
+        "--first-seed",
+        type=int,
+        default=0,
+        help="seed of the first experiment; the rest follow it (--first-seed 10 --seeds 10 "
+        "runs seeds 10-19, held out from the default run)",
+    )
     parser.add_argument("--workers", type=int, default=2, help="processes running seeds")
     parser.add_argument("--plot", metavar="PATH", help="write the learning curve as PNG")
 
@@ -432,6 +446,8 @@ def add_obstacles_arguments(parser: argparse.ArgumentParser) -> None:
 def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     if args.seeds < 1 or args.workers < 1:
         raise ValueError(f"--seeds and --workers must be >= 1, got {args.seeds}, {args.workers}")
+    if args.first_seed < 0:
+        raise ValueError(f"--first-seed must be >= 0, got {args.first_seed}")
     overrides = {
         "runs": args.runs,
         "evaluate_every": args.evaluate_every,
@@ -442,10 +458,14 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     return overrides
 
 
-def run_seeds(protocol: RobotProtocol, seeds: int, workers: int) -> list[ExperimentResult]:
+def run_seeds(protocol: RobotProtocol, seeds: range, workers: int) -> list[ExperimentResult]:
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = [pool.submit(run_experiment, seed, protocol, True) for seed in range(seeds)]
+        futures = [pool.submit(run_experiment, seed, protocol, True) for seed in seeds]
         return [future.result() for future in futures]
+
+
+def seed_range(args: argparse.Namespace) -> range:
+    return range(args.first_seed, args.first_seed + args.seeds)
 
 
 def report(
@@ -488,14 +508,18 @@ def run_corridor(args: argparse.Namespace) -> dict[str, Any]:
         f"({protocol.demonstrations} phase-one + {protocol.runs} phase-two runs)",
         flush=True,
     )
-    results = run_seeds(protocol, args.seeds, args.workers)
+    results = run_seeds(protocol, seed_range(args), args.workers)
     title = f"Corridor, {driver}, {args.learner} ({args.seeds} seeds)"
     figures = report(
         protocol, results, driver, CORRIDOR_REFERENCE[args.phase_one], args.plot, title
     )
     seconds = time.perf_counter() - start
     print(f"{seconds:.0f} s")
-    return {**figures, "seconds": seconds, "config": {"seeds": args.seeds, **asdict(protocol)}}
+    return {
+        **figures,
+        "seconds": seconds,
+        "config": {"seeds": args.seeds, "first_seed": args.first_seed, **asdict(protocol)},
+    }
 
 
 def run_obstacles(args: argparse.Namespace) -> dict[str, Any]:
@@ -506,13 +530,17 @@ def run_obstacles(args: argparse.Namespace) -> dict[str, Any]:
         f"({protocol.demonstrations} phase-one + {protocol.runs} phase-two runs)",
         flush=True,
     )
-    results = run_seeds(protocol, args.seeds, args.workers)
+    results = run_seeds(protocol, seed_range(args), args.workers)
     title = f"Obstacles ({args.obstacles}), joystick stand-in, {args.learner} ({args.seeds} seeds)"
     quoted = OBSTACLES_REFERENCE[args.obstacles]
     figures = report(protocol, results, "joystick stand-in", quoted, args.plot, title)
     seconds = time.perf_counter() - start
     print(f"{seconds:.0f} s")
-    return {**figures, "seconds": seconds, "config": {"seeds": args.seeds, **asdict(protocol)}}
+    return {
+        **figures,
+        "seconds": seconds,
+        "config": {"seeds": args.seeds, "first_seed": args.first_seed, **asdict(protocol)},
+    }
 
 
 BENCHES = [

@@ -89,13 +89,19 @@ def test_joystick_corridor_has_no_fallback_policy():
 
 # ---- obstacles (7.4) ------------------------------------------------------------------
 @pytest.mark.parametrize(
-    ("learner", "lwa", "confident_first"),
-    [("hedger", True, False), ("hedger-default", False, False), ("hedger-confident", True, True)],
+    ("learner", "lwa", "confident_first", "k"),
+    [
+        ("hedger", True, False, 10),
+        ("hedger-default", False, False, 10),
+        ("hedger-confident", True, True, 10),
+        ("hedger-default-k30", False, True, 30),
+    ],
 )
-def test_robot_learner_variants_set_their_switches(learner, lwa, confident_first):
+def test_robot_learner_variants_set_their_switches(learner, lwa, confident_first, k):
     protocol = obstacles_protocol(0, learner=learner)
     hedger = make_hedger(obstacles_setup(0, protocol), protocol)
-    assert (hedger.params.use_lwa, hedger.params.prefer_confident) == (lwa, confident_first)
+    params = hedger.params
+    assert (params.use_lwa, params.prefer_confident, params.k) == (lwa, confident_first, k)
 
 
 @pytest.mark.parametrize("n_obstacles", [0, 1, 2])
@@ -202,6 +208,30 @@ def test_obstacles_bench_runs_and_writes_its_figures(tmp_path, capsys):
     oracle = figures["references"]["oracle (true pose), 10 evaluation starts"]
     assert oracle["success"] == 100.0
     assert "reached goal" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_first_seed_runs_the_later_seeds(tmp_path):
+    # --first-seed 3 --seeds 1 is seed 3 of a longer run: the same curve as run_experiment(3).
+    path = tmp_path / "homing.json"
+    arguments = ["bench", "obstacles", "--obstacles", "0", "--learner", "hedger-default"]
+    arguments += ["--demonstrations", "2", "--runs", "0", "--evaluate-every", "2"]
+    code = main([*arguments, "--seeds", "1", "--first-seed", "3", "--json", str(path)])
+    assert code == 0
+    figures = json.loads(path.read_text())
+    assert figures["config"]["first_seed"] == 3
+    protocol = obstacles_protocol(
+        0, learner="hedger-default", demonstrations=2, runs=0, evaluate_every=2
+    )
+    (point,) = run_experiment(3, protocol).curve
+    (summary,) = figures["curve"]
+    assert summary["successes"] == point["successes"] and summary["steps"] == point["steps"]
+
+
+def test_negative_first_seed_is_refused(capsys):
+    code = main(["bench", "obstacles", "--first-seed", "-1"])
+    assert code == 2
+    assert "--first-seed must be >= 0, got -1" in capsys.readouterr().err
 
 
 def test_line_car_k_below_the_inputs_plus_two_is_refused():
