@@ -465,7 +465,16 @@ def run_seeds(protocol: RobotProtocol, seeds: range, workers: int) -> list[Exper
 
 
 def seed_range(args: argparse.Namespace) -> range:
+    """The seeds --seeds and --first-seed ask for."""
     return range(args.first_seed, args.first_seed + args.seeds)
+
+
+def seeds_label(args: argparse.Namespace) -> str:
+    """How a plot's title names the seeds: "5 seeds", or "seeds 10-19" when held out."""
+    seeds = seed_range(args)
+    if seeds.start == 0:
+        return f"{len(seeds)} seeds"
+    return f"seed {seeds[0]}" if len(seeds) == 1 else f"seeds {seeds[0]}-{seeds[-1]}"
 
 
 def report(
@@ -509,7 +518,7 @@ def run_corridor(args: argparse.Namespace) -> dict[str, Any]:
         flush=True,
     )
     results = run_seeds(protocol, seed_range(args), args.workers)
-    title = f"Corridor, {driver}, {args.learner} ({args.seeds} seeds)"
+    title = f"Corridor, {driver}, {args.learner} ({seeds_label(args)})"
     figures = report(
         protocol, results, driver, CORRIDOR_REFERENCE[args.phase_one], args.plot, title
     )
@@ -531,7 +540,7 @@ def run_obstacles(args: argparse.Namespace) -> dict[str, Any]:
         flush=True,
     )
     results = run_seeds(protocol, seed_range(args), args.workers)
-    title = f"Obstacles ({args.obstacles}), joystick stand-in, {args.learner} ({args.seeds} seeds)"
+    title = f"Obstacles ({args.obstacles}), joystick stand-in, {args.learner} ({seeds_label(args)})"
     quoted = OBSTACLES_REFERENCE[args.obstacles]
     figures = report(protocol, results, "joystick stand-in", quoted, args.plot, title)
     seconds = time.perf_counter() - start

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from argparse import Namespace
 from typing import Any
 
 import gymnasium as gym
@@ -21,6 +22,7 @@ from learner.experiments.robot_tasks import (
     obstacles_protocol,
     obstacles_setup,
     run_experiment,
+    seeds_label,
     summarize_curves,
 )
 from learner.experiments.runner import evaluate_greedy, run_learning_episode
@@ -237,3 +239,9 @@ def test_negative_first_seed_is_refused(capsys):
 def test_line_car_k_below_the_inputs_plus_two_is_refused():
     with pytest.raises(ValueError, match="k must be >= 5"):
         LineCarProtocol(k=4)
+
+
+def test_held_out_seeds_are_named_in_plot_titles():
+    assert seeds_label(Namespace(seeds=5, first_seed=0)) == "5 seeds"
+    assert seeds_label(Namespace(seeds=10, first_seed=10)) == "seeds 10-19"
+    assert seeds_label(Namespace(seeds=1, first_seed=8)) == "seed 8"
