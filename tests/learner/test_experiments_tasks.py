@@ -192,6 +192,11 @@ def test_bad_demonstrations_still_teach_a_policy_better_than_the_demonstrator():
 
 
 # ---- the benches ----------------------------------------------------------------------
+SHORT_HOMING_BENCH = ["bench", "obstacles", "--obstacles", "0", "--learner", "hedger-default"]
+SHORT_HOMING_BENCH += ["--demonstrations", "2", "--runs", "0", "--evaluate-every", "2"]
+"""Two joystick runs and one evaluation: seconds, not minutes."""
+
+
 def test_the_task_benches_are_registered():
     names = {bench.name for bench in all_benches()}
     assert {"line-car", "corridor", "obstacles"} <= names
@@ -200,9 +205,7 @@ def test_the_task_benches_are_registered():
 @pytest.mark.slow
 def test_obstacles_bench_runs_and_writes_its_figures(tmp_path, capsys):
     path = tmp_path / "homing.json"
-    arguments = ["bench", "obstacles", "--obstacles", "0", "--learner", "hedger-default"]
-    arguments += ["--demonstrations", "2", "--runs", "0", "--evaluate-every", "2"]
-    code = main([*arguments, "--seeds", "1", "--workers", "1", "--json", str(path)])
+    code = main([*SHORT_HOMING_BENCH, "--seeds", "1", "--workers", "1", "--json", str(path)])
     assert code == 0
     figures = json.loads(path.read_text())
     (point,) = figures["curve"]
@@ -216,9 +219,7 @@ def test_obstacles_bench_runs_and_writes_its_figures(tmp_path, capsys):
 def test_first_seed_runs_the_later_seeds(tmp_path):
     # --first-seed 3 --seeds 1 is seed 3 of a longer run: the same curve as run_experiment(3).
     path = tmp_path / "homing.json"
-    arguments = ["bench", "obstacles", "--obstacles", "0", "--learner", "hedger-default"]
-    arguments += ["--demonstrations", "2", "--runs", "0", "--evaluate-every", "2"]
-    code = main([*arguments, "--seeds", "1", "--first-seed", "3", "--json", str(path)])
+    code = main([*SHORT_HOMING_BENCH, "--seeds", "1", "--first-seed", "3", "--json", str(path)])
     assert code == 0
     figures = json.loads(path.read_text())
     assert figures["config"]["first_seed"] == 3
