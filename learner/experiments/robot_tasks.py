@@ -70,8 +70,8 @@ LEARNERS: dict[str, dict[str, Any]] = {
     "hedger-default": {"use_lwa": False},  # unsure predictions get the default value 0
     "hedger-confident": {"prefer_confident": True},  # unsure values never win the search
     # Homing's learner: the constant default, confident values first, and k = 30 (as
-    # mountain-car and line-car). Chosen on seeds 0-9, checked on 10-19 (README); on the
-    # obstacle tasks it does worse than hedger-confident.
+    # mountain-car and line-car). Chosen on seeds 0-9, checked on 10-19 (README); on one
+    # obstacle and on the joystick corridor it does worse than hedger-confident.
     "hedger-default-k30": {"use_lwa": False, "prefer_confident": True, "k": 30},
 }
 """HEDGER variants: overrides of HedgerParams."""
