@@ -472,9 +472,9 @@ def seed_range(args: argparse.Namespace) -> range:
 def seeds_label(args: argparse.Namespace) -> str:
     """How a plot's title names the seeds: "5 seeds", or "seeds 10-19" when held out."""
     seeds = seed_range(args)
-    if seeds.start == 0:
-        return f"{len(seeds)} seeds"
-    return f"seed {seeds[0]}" if len(seeds) == 1 else f"seeds {seeds[0]}-{seeds[-1]}"
+    if len(seeds) == 1:
+        return "1 seed" if seeds.start == 0 else f"seed {seeds.start}"
+    return f"{len(seeds)} seeds" if seeds.start == 0 else f"seeds {seeds[0]}-{seeds[-1]}"
 
 
 def report(

@@ -226,9 +226,14 @@ def test_first_seed_runs_the_later_seeds(tmp_path):
     protocol = obstacles_protocol(
         0, learner="hedger-default", demonstrations=2, runs=0, evaluate_every=2
     )
-    (point,) = run_experiment(3, protocol).curve
+    direct = run_experiment(3, protocol)
+    (point,) = direct.curve
     (summary,) = figures["curve"]
+    # Seed 0 differs on every figure checked here (7 of 10 against seed 3's 8; its two
+    # demonstrations take 83 and 76 steps against 78 and 85), so ignoring --first-seed fails.
     assert summary["successes"] == point["successes"] and summary["steps"] == point["steps"]
+    demonstrations = figures["references"]["demonstrations: joystick stand-in"]
+    assert demonstrations["best_steps"] == min(direct.demonstration_steps)
 
 
 def test_negative_first_seed_is_refused(capsys):
@@ -246,3 +251,4 @@ def test_held_out_seeds_are_named_in_plot_titles():
     assert seeds_label(Namespace(seeds=5, first_seed=0)) == "5 seeds"
     assert seeds_label(Namespace(seeds=10, first_seed=10)) == "seeds 10-19"
     assert seeds_label(Namespace(seeds=1, first_seed=8)) == "seed 8"
+    assert seeds_label(Namespace(seeds=1, first_seed=0)) == "1 seed"
