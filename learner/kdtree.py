@@ -66,6 +66,11 @@ SMALL_CHECK = 16
 TAIL_BLOCK_PAIRS = 1 << 16
 """(query, tail point) distances computed per block, bounding scratch memory (0.5 MB)."""
 
+DENSE_TAIL_PAIRS = 1 << 13
+"""Up to this many (query, tail point) pairs the tail is merged densely: every tail point
+joins every affected row's sort, in a handful of numpy calls (a greedy search's dozen
+queries against a tail of hundreds), instead of gathering the hits first."""
+
 _NO_POINT = np.iinfo(np.int64).max
 """Index of an unused slot while sorting: it follows every real index."""
 
@@ -670,6 +675,9 @@ class KDTree:
     ) -> None:
         """Fold tail points that beat or tie a row's k-th into its sorted (m, k) answer."""
         reach = dist[:, -1] if radius == math.inf else np.minimum(dist[:, -1], radius)
+        if len(rows) * (self._n - self._snapshot_size) <= DENSE_TAIL_PAIRS:
+            self._merge_tail_dense(rows, idx, dist, reach)
+            return
         hit_rows, hit_idx, hit_dist = self._tail_candidates(rows, reach)
         if hit_rows.size == 0:
             return
@@ -685,6 +693,31 @@ class KDTree:
         order = np.lexsort((both_idx, both_dist), axis=-1)[:, : idx.shape[1]]
         idx[affected] = np.take_along_axis(both_idx, order, axis=1)
         dist[affected] = np.take_along_axis(both_dist, order, axis=1)
+
+    def _merge_tail_dense(
+        self, rows: FloatArray, idx: IndexArray, dist: FloatArray, reach: FloatArray
+    ) -> None:
+        """_merge_tail for few (query, tail point) pairs: the tail points out of reach become
+        unused slots (inf, _NO_POINT), so one sort of each affected row by (distance, index)
+        merges the rest, with the tree's tie order."""
+        size, n = self._snapshot_size, self._n
+        tail_dist = self._tail_distances(rows)  # (m, t)
+        hit = tail_dist <= reach[:, None]
+        self._tail_work += len(rows) * (n - size) + TAIL_CALL_COST
+        affected = _flatnonzero(hit.any(axis=1))
+        if affected.size == 0:
+            return
+        hit = hit[affected]
+        tail_idx = np.where(hit, np.arange(size, n), _NO_POINT)
+        tail_dist = np.where(hit, tail_dist[affected], np.inf)
+        both_idx = np.concatenate([idx[affected], tail_idx], axis=1)
+        both_dist = np.concatenate([dist[affected], tail_dist], axis=1)
+        # A stable sort by distance alone breaks ties by index here: each row's answer comes
+        # first, sorted by (distance, index), and every tail index exceeds every snapshot one.
+        order = both_dist.argsort(axis=1, kind="stable")[:, : idx.shape[1]]
+        picked = np.arange(len(affected))[:, np.newaxis], order
+        idx[affected] = both_idx[picked]
+        dist[affected] = both_dist[picked]
 
     def _tail_candidates(
         self, rows: FloatArray, reach: FloatArray

@@ -6,8 +6,10 @@ first batch (the initial samples) asks the kd-tree for K = POOL_FACTOR times k n
 each sample, which become centres. A later query q is answered from the K points of its
 nearest centre c when that is provably exact: every other point lies at least ``reach`` (c's
 K-th distance) from c, hence at least ``reach - |q - c|`` from q, so if q's k-th nearest
-candidate is strictly closer, the candidates hold q's true k nearest. Queries it cannot
-answer go to the tree and become centres themselves.
+candidate is strictly closer, the candidates hold q's true k nearest. A query between two
+centres (a bisection midpoint, a Brent step inside the bracket) that neither proves alone is
+tried against both pools together, with the sharper bound of Stewart's theorem. Queries it
+cannot answer go to the tree and become centres themselves.
 """
 
 from __future__ import annotations
@@ -68,19 +70,60 @@ class NeighbourPool:
         offsets = self.centres - query
         gaps = np.add.reduce(offsets * offsets, axis=1)
         centre = int(gaps.argmin())
-        candidates = self.members[centre]
-        # The tree's own formula, (p - q)^2 summed left to right, so distances are equal.
-        differences = self.member_points[centre] - query
-        differences *= differences
-        distances = np.sqrt(np.add.reduce(differences, axis=1))
-        order = distances.argsort(kind="stable")[:k]
-        nearest = distances[order]
         bound = float(self.reach[centre]) - float(gaps[centre]) ** 0.5 * (1 + BOUND_SLACK)
-        if not float(nearest[-1]) * (1 + BOUND_SLACK) < bound:
-            return None
-        return PooledNeighbours(
-            candidates[order][None, :], nearest[None, :], self.member_points[centre][order][None]
+        found = _nearest_if_within(
+            self.members[centre], self.member_points[centre], query, k, bound
         )
+        if found is None and len(self.centres) > 1:
+            gaps[centre] = np.inf
+            found = self._query_between(query, k, centre, int(gaps.argmin()))
+        return found
+
+    def _query_between(
+        self, query: FloatArray, k: int, first: int, second: int
+    ) -> PooledNeighbours | None:
+        """query_one from the union of two centres' pools.
+
+        A point in neither pool lies at least r1 from c1 and r2 from c2. Let f be the point
+        of the segment c1-c2 nearest the query, f = (1 - t) c1 + t c2. By Stewart's theorem
+        |p - f|^2 = (1 - t) |p - c1|^2 + t |p - c2|^2 - t (1 - t) |c2 - c1|^2, so such a
+        point lies at least sqrt((1 - t) r1^2 + t r2^2 - t (1 - t) |c2 - c1|^2) - |q - f|
+        from q: midway between two centres 0.1 apart with reaches 0.1, 0.087 where either
+        centre alone proves only 0.05."""
+        c1, c2 = self.centres[first], self.centres[second]
+        r1, r2 = float(self.reach[first]), float(self.reach[second])
+        axis = c2 - c1
+        length2 = float(axis @ axis)
+        if length2 == 0.0:
+            return None
+        t = min(1.0, max(0.0, float((query - c1) @ axis) / length2))
+        foot = c1 + t * axis
+        off = float(np.linalg.norm(query - foot))
+        spread = (1 - t) * r1 * r1 + t * r2 * r2 - t * (1 - t) * length2
+        # Each term is rounded on its own: take the slack from their sizes, not the result.
+        spread -= BOUND_SLACK * (r1 * r1 + r2 * r2 + length2)
+        if spread <= 0.0:
+            return None
+        bound = spread**0.5 * (1 - BOUND_SLACK) - off * (1 + BOUND_SLACK)
+        candidates = np.union1d(self.members[first], self.members[second])
+        return _nearest_if_within(candidates, self.tree.points[candidates], query, k, bound)
+
+
+def _nearest_if_within(
+    candidates: IntArray, points: FloatArray, query: FloatArray, k: int, bound: float
+) -> PooledNeighbours | None:
+    """The k nearest of candidates (ascending indices, their points (K, d)) to the query, or
+    None unless the k-th is strictly closer than ``bound``, within which no point outside
+    the candidates lies."""
+    # The tree's own formula, (p - q)^2 summed left to right, so distances are equal.
+    differences = points - query
+    differences *= differences
+    distances = np.sqrt(np.add.reduce(differences, axis=1))
+    order = distances.argsort(kind="stable")[:k]  # stable on ascending indices: ties by age
+    nearest = distances[order]
+    if not float(nearest[-1]) * (1 + BOUND_SLACK) < bound:
+        return None
+    return PooledNeighbours(candidates[order][None, :], nearest[None, :], points[order][None])
 
 
 class PooledSearch:

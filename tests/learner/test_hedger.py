@@ -271,6 +271,36 @@ def test_greedy_search_pool_answers_exactly_what_the_tree_answers(monkeypatch):
     assert 0 < answered < len(queries)  # both outcomes happen, so both are checked
 
 
+def test_pool_answers_between_two_centres_exactly():
+    # Bisection midpoints and Brent's steps fall between two sample centres, where neither
+    # pool alone proves an answer; the union of both, with Stewart's bound, often does.
+    from learner.neighbour_pool import NeighbourPool
+
+    hedger = filled(FIXED, linear, n_side=11)
+    pool = NeighbourPool(hedger.tree, 16)
+    ends = np.array([[0.42, 0.57, 0.3], [0.42, 0.57, 0.45]])  # one state, two actions
+    pool.add_centres(ends)
+    fractions = np.linspace(0.02, 0.98, 49)
+    wobble = np.random.default_rng(8).normal(0, 1e-3, size=(49, 3))  # a little off the line
+    queries = ends[0] + fractions[:, None] * (ends[1] - ends[0]) + wobble
+    queries[::5, 0] += 0.2  # far off the line: neither bound holds
+    truth = hedger.tree.query(queries, 8)
+    by_one_centre, answered = 0, 0
+    for row, q in enumerate(queries):
+        gaps = np.linalg.norm(pool.centres - q, axis=1)
+        nearest = int(gaps.argmin())
+        one_bound = pool.reach[nearest] - gaps[nearest]
+        by_one_centre += truth.distances[row, -1] < one_bound
+        found = pool.query_one(q, 8)
+        if found is not None:
+            answered += 1
+            np.testing.assert_array_equal(found.indices, truth.indices[row : row + 1])
+            np.testing.assert_array_equal(found.distances, truth.distances[row : row + 1])
+            np.testing.assert_array_equal(found.points[0], hedger.tree.points[found.indices[0]])
+    # The pair answers queries no single centre can prove, and still declines some.
+    assert by_one_centre < answered < len(queries)
+
+
 def schaal_atkeson(x, y):
     """Section 4.5.1's test function: two ridges and a bump."""
     return np.maximum.reduce(

@@ -181,6 +181,27 @@ def test_duplicate_grid_with_snapshot_and_tail_ties():
         check_all_paths(tree, queries, k)
 
 
+@pytest.mark.parametrize("dense_pairs", [0, 1 << 20])
+def test_both_tail_merges_match_brute_force_with_ties(monkeypatch, dense_pairs):
+    # Every query through the sparse merge (hits gathered first), then through the dense one
+    # (every tail point in each row's sort); the grid's copies in the tail tie exactly with
+    # snapshot points, and random points sit in the tail beside them.
+    import learner.kdtree as kdtree_module
+
+    monkeypatch.setattr(kdtree_module, "DENSE_TAIL_PAIRS", dense_pairs)
+    rng = np.random.default_rng(12)
+    grid = np.stack(np.meshgrid(*[np.arange(5.0)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    tree = KDTree(3, bag_size=4)
+    tree.insert_many(grid)
+    tree.rebuild()
+    tree.insert_many(np.vstack([grid[::-3], rng.uniform(0, 4, size=(40, 3))]))
+    assert len(tree) > tree.snapshot_size
+    queries = np.vstack([grid[::4], grid[::9] + 0.5, rng.uniform(-1, 5, size=(10, 3))])
+    for k in (1, 4, 7, 20):
+        check_all_paths(tree, queries, k)
+    check_all_paths(tree, queries, 30, radius=1.5)
+
+
 def test_k_larger_than_store_pads_unused_slots():
     rng = np.random.default_rng(8)
     tree = KDTree(3)
