@@ -7,6 +7,7 @@ their values shaped (n,), so the sampling stages cost one call each.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -52,39 +53,54 @@ class GreedyAction(NamedTuple):
     evaluations: int  # calls' worth of single-action values spent
 
 
-def local_maxima(values: FloatArray, count: int) -> list[int]:
+def local_maxima(values: FloatArray | list[float], count: int) -> list[int]:
     """Indices of up to ``count`` samples that beat both neighbours, highest first."""
-    padded = np.concatenate([[-np.inf], values, [-np.inf]])
-    peaks = np.flatnonzero((padded[1:-1] >= padded[:-2]) & (padded[1:-1] >= padded[2:]))
-    return [int(i) for i in peaks[np.argsort(-values[peaks], kind="stable")][:count]]
+    v = values.tolist() if isinstance(values, np.ndarray) else list(values)
+    padded = [-math.inf, *v, -math.inf]
+    peaks = [
+        i for i in range(len(v)) if padded[i + 1] >= padded[i] and padded[i + 1] >= padded[i + 2]
+    ]
+    peaks.sort(key=lambda i: -v[i])  # stable: equal peaks keep their order
+    return peaks[:count]
 
 
 def pairwise_bisection_bracket(
     actions: FloatArray, values: FloatArray, value_of: ValueFunction, peaks: int
-) -> tuple[float, float, FloatArray, FloatArray]:
+) -> tuple[float, float, list[float], list[float]]:
     """One pass of pairwise bisection: halve the intervals either side of the best few
     local maxima of the samples (so a peak whose centre fell between samples still
     shows), then bracket the overall best between its neighbours.
 
     actions: sorted 1-D sample positions, shape (n,); values: theirs. Returns (low, high) of
-    the bracket and all positions and values seen, sorted.
+    the bracket and all positions and values seen, sorted. In Python floats: a dozen numbers
+    cost less as a list than as numpy calls.
     """
+    a, v = actions.tolist(), values.tolist()
     neighbours = {
         (min(i, j), max(i, j))
-        for i in local_maxima(values, peaks)
+        for i in local_maxima(v, peaks)
         for j in (i - 1, i + 1)
-        if 0 <= j < len(actions)
+        if 0 <= j < len(a)
     }
-    midpoints = np.array([0.5 * (actions[i] + actions[j]) for i, j in sorted(neighbours)])
-    mid_values = value_of(midpoints[:, None]) if len(midpoints) else np.zeros(0)
-    seen_actions = np.concatenate([actions, midpoints])
-    seen_values = np.concatenate([values, mid_values])
-    order = np.argsort(seen_actions, kind="stable")
-    seen_actions, seen_values = seen_actions[order], seen_values[order]
-    best = int(np.argmax(seen_values))
+    midpoints = [0.5 * (a[i] + a[j]) for i, j in sorted(neighbours)]
+    if midpoints:
+        a += midpoints
+        v += value_of(np.array(midpoints)[:, None]).tolist()
+    order = sorted(range(len(a)), key=a.__getitem__)  # stable, as argsort(kind="stable")
+    seen_actions, seen_values = [a[i] for i in order], [v[i] for i in order]
+    best = max(range(len(seen_values)), key=seen_values.__getitem__)  # the first best
     low = seen_actions[max(best - 1, 0)]
     high = seen_actions[min(best + 1, len(seen_actions) - 1)]
-    return float(low), float(high), seen_actions, seen_values
+    return low, high, seen_actions, seen_values
+
+
+@functools.lru_cache(maxsize=64)
+def _samples(low: float, high: float, count: int) -> FloatArray:
+    """np.linspace(low, high, count), read-only, made once per range (the search's first
+    stage asks for the same samples at every state)."""
+    samples = np.linspace(low, high, count)
+    samples.flags.writeable = False
+    return samples
 
 
 def greedy_action_1d(
@@ -103,13 +119,14 @@ def greedy_action_1d(
         def value_one(a: float) -> float:
             return float(value_of(np.array([[a]]))[0])
 
-    actions = np.linspace(low, high, params.initial_samples)
+    actions = _samples(low, high, params.initial_samples)
     values = value_of(actions[:, None])
     bracket_low, bracket_high, seen_a, seen_v = pairwise_bisection_bracket(
         actions, values, value_of, params.bisection_peaks
     )
     evaluations = len(seen_a)
-    best_action, best_value = float(seen_a[np.argmax(seen_v)]), float(np.max(seen_v))
+    best = max(range(len(seen_v)), key=seen_v.__getitem__)  # the first best, as np.argmax
+    best_action, best_value = seen_a[best], seen_v[best]
     probe = bound_probe(best_action, low, high, params)
     if probe is not None:
         evaluations += 1
@@ -216,12 +233,17 @@ def greedy_action(
         np.atleast_1d(np.asarray(low, dtype=float)),
         np.atleast_1d(np.asarray(high, dtype=float)),
     )
+    if low.shape == high.shape == (1,):  # the common case, checked in Python floats
+        lo, hi = float(low[0]), float(high[0])
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+            raise ValueError(f"action bounds must be finite with low <= high, got {low} and {high}")
+        if lo == hi:
+            return GreedyAction(low.copy(), float(value_of(low[None, :])[0]), 1)
+        return greedy_action_1d(value_of, lo, hi, params, value_one)
     if low.shape != high.shape or np.any(high < low) or not np.all(np.isfinite([low, high])):
         raise ValueError(f"action bounds must be finite with low <= high, got {low} and {high}")
     if np.all(high == low):
         return GreedyAction(low.copy(), float(value_of(low[None, :])[0]), 1)
-    if len(low) == 1:
-        return greedy_action_1d(value_of, float(low[0]), float(high[0]), params, value_one)
     return greedy_action_box(value_of, low, high, params)
 
 

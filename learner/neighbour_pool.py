@@ -23,7 +23,7 @@ import numpy as np
 from learner.kdtree import KDTree, Neighbours
 from learner.types import FloatArray, IntArray
 
-POOL_FACTOR = 4
+POOL_FACTOR = 3
 """A centre's pool share: this many times k nearest points (measured: 3-6 answer alike at
 1e4-1e5 points; fewer re-centre often, more make every pooled answer cost more)."""
 
@@ -48,7 +48,7 @@ class NeighbourPool:
         self.centres = np.zeros((0, tree.dims))
         self.reach = np.zeros(0)
         self.members = np.zeros((0, size), dtype=np.int64)  # per centre, ascending indices
-        self.member_points: list[FloatArray] = []  # per centre, its members' points (K, d)
+        self.member_points = np.zeros((0, size, tree.dims))  # per centre, its members' points
 
     def add_centres(self, queries: FloatArray) -> Neighbours:
         """Ask the tree for the K nearest of each query and pool them; returns the answer.
@@ -56,12 +56,16 @@ class NeighbourPool:
         Only complete answers (the store holds more than K points) become centres."""
         found = self.tree.query(queries, self.size)
         complete = (found.indices >= 0).all(axis=1)
-        self.centres = np.vstack([self.centres, queries[complete]])
-        self.reach = np.concatenate([self.reach, found.distances[complete, -1]])
+        centres, reach = queries[complete], found.distances[complete, -1]
         # Sorted by index, a stable sort by distance breaks ties by insertion order.
         members = np.sort(found.indices[complete], axis=1)
-        self.members = np.vstack([self.members, members])
-        self.member_points.extend(self.tree.points[members])
+        points = self.tree.points[members]
+        if len(self.centres):
+            centres = np.concatenate([self.centres, centres])
+            reach = np.concatenate([self.reach, reach])
+            members = np.concatenate([self.members, members])
+            points = np.concatenate([self.member_points, points])
+        self.centres, self.reach, self.members, self.member_points = centres, reach, members, points
         return found
 
     def query_one(self, query: FloatArray, k: int) -> Neighbours | None:
