@@ -101,8 +101,8 @@ class NeighbourPool:
         if length2 == 0.0:
             return None
         t = min(1.0, max(0.0, float((query - c1) @ axis) / length2))
-        foot = c1 + t * axis
-        off = float(np.linalg.norm(query - foot))
+        off_foot = query - (c1 + t * axis)
+        off = float(off_foot @ off_foot) ** 0.5
         spread = (1 - t) * r1 * r1 + t * r2 * r2 - t * (1 - t) * length2
         # Each term is rounded on its own: take the slack from their sizes, not the result.
         spread -= BOUND_SLACK * (r1 * r1 + r2 * r2 + length2)
