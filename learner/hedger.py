@@ -368,8 +368,9 @@ class Hedger:
         if m == 1 and len(self.tree) > 0:
             return self._predict_one(queries[0])
         values = np.full(m, p.default_q)
-        source = np.full(m, Source.DEFAULT, dtype=np.int64)
-        reason = np.full(m, Reason.TOO_FEW_POINTS, dtype=np.int64)
+        # Plain ints: np.full reads an IntEnum several times more slowly.
+        source = np.full(m, int(Source.DEFAULT), dtype=np.int64)
+        reason = np.full(m, int(Reason.TOO_FEW_POINTS), dtype=np.int64)
         if len(self.tree) == 0:
             self.predictions += m
             empty = np.zeros((m, p.k))
@@ -402,11 +403,12 @@ class Hedger:
         if len(rows) == 0:
             return confident
         if len(rows) <= FEW_QUERIES:
+            every = len(rows) == len(queries)  # then no copies of the neighbourhoods
             inside, fitted = hull_and_fit_few(
-                neighbour_x[rows],
-                neighbour_y[rows],
-                queries[rows],
-                near.weights[rows],
+                neighbour_x if every else neighbour_x[rows],
+                neighbour_y if every else neighbour_y[rows],
+                queries if every else queries[rows],
+                near.weights if every else near.weights[rows],
                 self.params.use_hull,
             )
             reason[rows[~inside]] = Reason.OUTSIDE_HULL
