@@ -327,7 +327,7 @@ class Hedger:
         indices, distances = found.indices[0], found.distances[0]
         bandwidth = self._bandwidth_of(int(indices[0]))
         radius = bandwidth * self._kappa_reach
-        mask = (indices >= 0) & (distances <= radius)
+        mask = distances <= radius  # a missing neighbour's distance is inf: never within
         scaled = distances / bandwidth
         weights = np.exp(-(scaled * scaled)) * mask  # the Gaussian kernel (4.5.1)
         value, source, reason = p.default_q, Source.DEFAULT, Reason.TOO_FEW_POINTS

@@ -592,9 +592,11 @@ class KDTree:
             hits = (tail_dist <= dist[0, -1]).nonzero()[0]
             self._tail_work += len(tail) + TAIL_CALL_COST
             if hits.size:
-                idx = np.concatenate([idx[0], tail[hits]])[None, :]
+                # As _merge_tail_dense: the row's answer is sorted by (distance, index) and
+                # every tail index exceeds it, so a stable sort by distance keeps the tie order.
+                idx = np.concatenate([idx[0], hits + size])[None, :]
                 dist = np.concatenate([dist[0], tail_dist[hits]])[None, :]
-                order = np.lexsort((idx[0], dist[0]))
+                order = dist[0].argsort(kind="stable")
                 idx, dist = idx[:, order], dist[:, order]
         if tree_dist[0, -1] * (1.0 - REL_SLACK) <= dist[0, k - 1]:
             return None

@@ -9,12 +9,19 @@ handed to the batched code, which owns the ridge schedule.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy.linalg import lapack
 
 from learner.hull import LEVERAGE_RTOL
 from learner.lwr import RIDGE_SCHEDULE, SINE_RTOL
 from learner.types import BoolArray, FloatArray
+
+try:  # numpy's own stacked-QR kernels, which np.linalg.qr wraps
+    from numpy.linalg import _umath_linalg
+except ImportError:  # a numpy that moved them: np.linalg.qr, the same LAPACK calls
+    _umath_linalg = None
 
 SINE_RTOL_SQUARED = SINE_RTOL * SINE_RTOL
 
@@ -143,14 +150,14 @@ def hull_and_fit_few(
     inside = np.ones(m, dtype=bool)
     ill_posed = np.zeros(m, dtype=bool)
     if use_hull:
-        q, r = np.linalg.qr(design[:, :, :p])
+        q, r = _stacked_qr(design[:, :, :p], with_q=True)
         ill_posed |= ~_well_posed_stack(r, p)
         max_leverage = (q * q).sum(axis=2).max(axis=1)
         with np.errstate(divide="ignore"):
             inside = 1.0 / r[:, d, d] ** 2 <= max_leverage * (1.0 + LEVERAGE_RTOL)
     design[:, :, p] = neighbour_y
     design *= (weights / weights.max(axis=1, keepdims=True))[:, :, np.newaxis]
-    r = np.linalg.qr(design, mode="r")
+    _, r = _stacked_qr(design, with_q=False)
     ill_posed |= ~_well_posed_stack(r, p)
     with np.errstate(divide="ignore", invalid="ignore"):
         fitted = r[:, d, p] / r[:, d, d]
@@ -162,9 +169,36 @@ def hull_and_fit_few(
     return inside, fitted
 
 
+def _stacked_qr(matrices: FloatArray, with_q: bool) -> tuple[FloatArray | None, FloatArray]:
+    """np.linalg.qr of stacked (m, k, c) matrices, k >= c: (Q or None, packed R (m, c, c)).
+
+    The same kernels as np.linalg.qr, so the same numbers, without its per-call checks,
+    error-state contexts and triu (half a greedy search's numpy time at 11 queries). R comes
+    packed: the Householder vectors lie below its diagonal, which _well_posed_stack and the
+    callers never read."""
+    if _umath_linalg is None:
+        if with_q:
+            return np.linalg.qr(matrices)
+        return None, np.linalg.qr(matrices, mode="r")
+    packed = np.array(matrices, dtype=float, order="C")  # overwritten in place
+    columns = packed.shape[2]
+    tau = _umath_linalg.qr_r_raw(packed, signature="d->d")
+    q = _umath_linalg.qr_reduced(packed, tau, signature="dd->d") if with_q else None
+    return q, packed[:, :columns, :]
+
+
 def _well_posed_stack(r: FloatArray, p: int) -> BoolArray:
-    """_well_posed for stacked R factors (m, c, c): every first-p column's sine test."""
-    block = r[:, :p, :p]
+    """_well_posed for stacked R factors (m, c, c): every first-p column's sine test. Only
+    the upper triangle is read, so R may come packed (_stacked_qr)."""
+    block = r[:, :p, :p] * _upper_triangle(p)
     lengths_squared = (block * block).sum(axis=1)
     diagonal = np.diagonal(block, axis1=1, axis2=2)
     return (diagonal * diagonal > SINE_RTOL_SQUARED * lengths_squared).all(axis=1)
+
+
+@functools.lru_cache(maxsize=8)
+def _upper_triangle(p: int) -> FloatArray:
+    """1.0 on and above the diagonal of a p x p block, 0.0 below (read-only)."""
+    mask = np.triu(np.ones((p, p)))
+    mask.flags.writeable = False
+    return mask
