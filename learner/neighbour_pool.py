@@ -109,6 +109,8 @@ class NeighbourPool:
         if spread <= 0.0:
             return None
         bound = spread**0.5 * (1 - BOUND_SLACK) - off * (1 + BOUND_SLACK)
+        if bound <= 0.0:
+            return None
         candidates = np.union1d(self.members[first], self.members[second])
         return _nearest_if_within(candidates, self.tree.points[candidates], query, k, bound)
 
@@ -119,6 +121,8 @@ def _nearest_if_within(
     """The k nearest of candidates (ascending indices, their points (K, d)) to the query, or
     None unless the k-th is strictly closer than ``bound``, within which no point outside
     the candidates lies."""
+    if bound <= 0.0:  # the query lies beyond the pool's reach: nothing can be proved
+        return None
     # The tree's own formula, (p - q)^2 summed left to right, so distances are equal.
     differences = points - query
     differences *= differences
