@@ -24,8 +24,9 @@ from learner.kdtree import KDTree, Neighbours
 from learner.types import FloatArray, IntArray
 
 POOL_FACTOR = 3
-"""A centre's pool share: this many times k nearest points (measured: 3-6 answer alike at
-1e4-1e5 points; fewer re-centre often, more make every pooled answer cost more)."""
+"""A centre's pool share: this many times k nearest points (measured with the two-centre
+bound: 3 took 2-5 % more learning steps a second than 4 at 1e5 points and the same at 1e4;
+fewer re-centre often, more make every pooled answer cost more)."""
 
 BOUND_SLACK = 1e-9
 """Relative margin on the triangle-inequality bound, whose terms are rounded separately."""
