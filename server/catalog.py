@@ -23,6 +23,7 @@ from learner.baselines import (
 from learner.experiments.line_car import LineCarProtocol
 from learner.experiments.mountain_car import LEARNERS as MOUNTAIN_CAR_LEARNERS
 from learner.experiments.mountain_car import MountainCarProtocol
+from learner.experiments.robot_tasks import LEARNERS as ROBOT_LEARNERS
 from learner.hedger import Hedger, HedgerParams
 from learner.jaql import ValueFunction
 from server.schemas import LearnerInfo, ParameterInfo, Parameters, WorldInfo
@@ -51,6 +52,9 @@ class WorldSpec:
     hedger: dict[str, Any]  # HEDGER settings of that protocol
     evaluation: Callable[[gym.Env], list[dict[str, Any]]]  # reset options of the fixed starts
     demonstration_start: Callable[[gym.Env], dict[str, Any] | None]  # phase-one reset options
+    # Defaults of the task a world option picks (homing is the obstacle world with none):
+    # applied on top of ``defaults`` when a session is created, under the person's choices.
+    task_defaults: Callable[[dict[str, Any]], dict[str, Any]] = lambda _: {}
 
     @property
     def robot(self) -> bool:
@@ -95,6 +99,13 @@ def _grid_starts(_: gym.Env) -> list[dict[str, Any]]:
 def _indexed_starts(count: int) -> Callable[[gym.Env], list[dict[str, Any]]]:
     return lambda _: [{"evaluation": i} for i in range(count)]
 
+
+HOMING_DEFAULTS = {
+    key: ROBOT_LEARNERS["hedger-default-k30"][key] for key in ("k", "use_lwa", "prefer_confident")
+}
+"""Homing's learner (7.4.1): the constant default where HEDGER is unsure, confident values
+first and k = 30 (`jaql bench obstacles --obstacles 0 --learner hedger-default-k30`: 9.9 of 10
+after 5 demonstrations against 3.7 with LWA). It does worse with obstacles, which keep LWA."""
 
 CORRIDOR_SIZE = [
     _param("corridor_length", "float", 10.0, 3.0, 20.0, "corridor length [m]"),
@@ -225,6 +236,7 @@ WORLDS: dict[str, WorldSpec] = {
         hedger={"reward_bounds": (-1.0, 1.0), "horizon": 600},
         evaluation=_indexed_starts(10),
         demonstration_start=lambda _: None,
+        task_defaults=lambda p: HOMING_DEFAULTS if p["n_obstacles"] == 0 else {},
     ),
 }
 
@@ -338,8 +350,9 @@ def resolve_parameters(world: str, learner: str, given: Parameters | None) -> Pa
     spec = WORLDS[world]
     merged = {**STUDIO_DEFAULTS, **{k: v for k, v in spec.hedger.items() if k == "k"}}
     merged.update(spec.defaults)
-    if given is not None:
-        merged.update(given.model_dump(exclude_none=True))
+    chosen = given.model_dump(exclude_none=True) if given is not None else {}
+    merged.update(spec.task_defaults({**merged, **chosen}))
+    merged.update(chosen)
     return Parameters(**merged)
 
 

@@ -61,6 +61,20 @@ def test_sessions_take_the_protocol_defaults_and_the_persons_choices(new_session
     assert not new_session("corridor", prefer_confident=False)["parameters"]["prefer_confident"]
 
 
+def test_homing_takes_its_own_learner_unless_the_person_chose(client, new_session):
+    # No obstacle is homing (7.4.1), whose bench learner is hedger-default-k30; with
+    # obstacles the world keeps LWA and k = 10, and a person's choice always wins.
+    homing = new_session("obstacles", n_obstacles=0)
+    assert (homing["parameters"]["k"], homing["parameters"]["use_lwa"]) == (30, False)
+    assert homing["parameters"]["prefer_confident"]
+    params = store_of(client).get(homing["id"]).value_function.params
+    assert (params.k, params.use_lwa, params.prefer_confident) == (30, False, True)
+    one = new_session("obstacles", n_obstacles=1)["parameters"]
+    assert (one["k"], one["use_lwa"]) == (10, True)
+    chosen = new_session("obstacles", n_obstacles=0, k=12, use_lwa=True)["parameters"]
+    assert (chosen["k"], chosen["use_lwa"]) == (12, True)
+
+
 @pytest.mark.parametrize(
     "body",
     [
