@@ -18,6 +18,7 @@ import numpy as np
 from learner.experiments.benches import Bench
 from learner.experiments.fixed_policies import TABLE_7_3_OPTIMAL, line_car_optimal_reward
 from learner.experiments.runner import evaluate_greedy, run_learning_episode
+from learner.experiments.seeds import add_seed_arguments, seed_range, seeds_label
 from learner.experiments.statistics import curve_summary, plot_curves
 from learner.hedger import Hedger, HedgerParams
 from learner.jaql import JaqlAgent, JaqlParams, Phase
@@ -172,7 +173,7 @@ def print_table(
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--runs", type=int, default=50, help="training runs per experiment")
-    parser.add_argument("--seeds", type=int, default=50, help="independent experiments")
+    add_seed_arguments(parser, 50, "--first-seed 10 --seeds 40 runs seeds 10-49 alone")
     parser.add_argument("--workers", type=int, default=2, help="processes running seeds")
     parser.add_argument(
         "--evaluate-every", type=int, default=1, help="training runs between evaluations"
@@ -189,8 +190,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    if args.seeds < 1 or args.workers < 1:
-        raise ValueError(f"--seeds and --workers must be >= 1, got {args.seeds}, {args.workers}")
+    seeds = seed_range(args)
+    if args.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {args.workers}")
     protocol = LineCarProtocol(
         runs=args.runs,
         evaluate_every=args.evaluate_every,
@@ -204,13 +206,13 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         flush=True,
     )
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
-        futures = [pool.submit(run_seed, seed, protocol, True) for seed in range(args.seeds)]
+        futures = [pool.submit(run_seed, seed, protocol, True) for seed in seeds]
         curves = [future.result() for future in futures]
     optimal = line_car_optimal_reward(protocol.max_steps)
     print_table(curves, optimal, protocol)
     summary = curve_summary(curves)
     if args.plot:
-        plot_curves(summary, args.plot, f"Line-car, JAQL ({args.seeds} seeds)")
+        plot_curves(summary, args.plot, f"Line-car, JAQL ({seeds_label(args)})")
     finals = final_rewards(curves)
     return {
         "curve": summary,
@@ -220,7 +222,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "optimal": optimal,
         "table_7_3": {"Optimal": TABLE_7_3_OPTIMAL, **TABLE_7_3},
         "seconds": time.perf_counter() - start,
-        "config": {"seeds": args.seeds, **asdict(protocol)},
+        "config": {"seeds": args.seeds, "first_seed": args.first_seed, **asdict(protocol)},
     }
 
 

@@ -24,6 +24,7 @@ from learner.baselines import (
 from learner.experiments.benches import Bench
 from learner.experiments.evaluation import reward_parts, summarize
 from learner.experiments.runner import evaluate_greedy, run_learning_episode
+from learner.experiments.seeds import add_seed_arguments, seed_range, seeds_label
 from learner.experiments.statistics import curve_summary, plot_curves, print_curve
 from learner.hedger import Hedger, HedgerParams
 from learner.jaql import JaqlAgent, JaqlParams, Phase, ValueFunction
@@ -270,13 +271,8 @@ ALL_LEARNERS = {**LEARNERS, **BASELINES}
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--learner", choices=sorted(ALL_LEARNERS), default="hedger")
     parser.add_argument("--runs", type=int, default=500, help="phase-two training runs")
-    parser.add_argument("--seeds", type=int, default=10, help="independent experiments")
-    parser.add_argument(
-        "--first-seed",
-        type=int,
-        default=0,
-        help="seed of the first experiment; the rest follow it (--first-seed 8 --seeds 1 "
-        "repeats seed 8 of the default run alone)",
+    add_seed_arguments(
+        parser, 10, "--first-seed 8 --seeds 1 repeats seed 8 of the default run alone"
     )
     parser.add_argument("--workers", type=int, default=2, help="processes running seeds")
     parser.add_argument("--plot", metavar="PATH", help="write the learning curves as PNG")
@@ -314,7 +310,7 @@ def run_all_seeds(
 ) -> list[tuple[list[dict[str, float]], float]]:
     """Every seed's (curve, seconds): seeds in --workers processes, or one after another
     here with their evaluations in --evaluation-workers processes."""
-    seeds = range(args.first_seed, args.first_seed + args.seeds)
+    seeds = seed_range(args)
     if args.evaluation_workers > 0:
         with ProcessPoolExecutor(max_workers=args.evaluation_workers) as evaluator:
             return [timed_seed(seed, protocol, args.learner, True, evaluator) for seed in seeds]
@@ -324,10 +320,9 @@ def run_all_seeds(
 
 
 def run(args: argparse.Namespace) -> dict:
-    if args.runs < 1 or args.seeds < 1 or args.workers < 1:
-        raise ValueError("--runs, --seeds and --workers must be at least 1")
-    if args.first_seed < 0:
-        raise ValueError(f"--first-seed must be >= 0, got {args.first_seed}")
+    seed_range(args)  # a ValueError for a bad --seeds or --first-seed
+    if args.runs < 1 or args.workers < 1:
+        raise ValueError(f"--runs and --workers must be >= 1, got {args.runs}, {args.workers}")
     if args.evaluation_workers < 0 or (args.evaluation_workers and args.workers > 1):
         raise ValueError(
             f"--evaluation-workers {args.evaluation_workers} with --workers {args.workers}: "
@@ -347,7 +342,7 @@ def run(args: argparse.Namespace) -> dict:
     summary = curve_summary(curves)
     print_curve(summary, "table 7.2 JAQL after 500 runs: reward 0.46, steps 70.87, 95.33 %")
     if args.plot:
-        plot_curves(summary, args.plot, f"Mountain-car, {args.learner} ({args.seeds} seeds)")
+        plot_curves(summary, args.plot, f"Mountain-car, {args.learner} ({seeds_label(args)})")
     return {
         "curve": summary,
         "final": summary[-1],

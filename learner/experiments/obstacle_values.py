@@ -40,6 +40,7 @@ from learner.experiments.robot_tasks import (
     obstacles_setup,
 )
 from learner.experiments.runner import run_learning_episode
+from learner.experiments.seeds import add_seed_arguments, seed_range, seeds_label
 from learner.experiments.statistics import mean_ci, save_figure
 from learner.hedger import Hedger, Source
 from learner.jaql import Phase
@@ -389,14 +390,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="phase-two runs after which to take the figures (0: the end of phase one)",
     )
     parser.add_argument("--scans", type=int, default=5, help="noisy views averaged per probe")
-    parser.add_argument("--seeds", type=int, default=5, help="independent experiments")
+    add_seed_arguments(parser, 5, "--first-seed 5 --seeds 5 runs seeds 5-9, held out")
     parser.add_argument("--workers", type=int, default=2, help="processes running seeds")
     parser.add_argument("--plot", metavar="PATH", help="write figures 7.21-7.23 as PNG")
 
 
 def check_arguments(args: argparse.Namespace) -> None:
-    if args.seeds < 1 or args.workers < 1:
-        raise ValueError(f"--seeds and --workers must be >= 1, got {args.seeds}, {args.workers}")
+    seed_range(args)  # a ValueError for a bad --seeds or --first-seed
+    if args.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {args.workers}")
     if args.scans < 1:
         raise ValueError(f"--scans must be >= 1, got {args.scans}")
     if args.demonstrations < 1:
@@ -423,7 +425,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         futures = [
             pool.submit(train_and_probe, seed, protocol, at, args.scans, True)
-            for seed in range(args.seeds)
+            for seed in seed_range(args)
         ]
         per_seed = [future.result() for future in futures]
     summary = summarize(per_seed)
@@ -432,7 +434,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     print_oracle(oracle)
     if args.plot:
         title = (
-            f"One obstacle, {args.learner}, 2 m from the goal facing it ({args.seeds} seeds, "
+            f"One obstacle, {args.learner}, 2 m from the goal facing it ({seeds_label(args)}, "
             "95 % bands)"
         )
         plot_figures(summary, args.plot, title, oracle)
@@ -448,7 +450,13 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "oracle": oracle,
         "per_seed": per_seed,
         "seconds": seconds,
-        "config": {"seeds": args.seeds, "scans": args.scans, "at": at, **asdict(protocol)},
+        "config": {
+            "seeds": args.seeds,
+            "first_seed": args.first_seed,
+            "scans": args.scans,
+            "at": at,
+            **asdict(protocol),
+        },
     }
 
 

@@ -45,6 +45,7 @@ import numpy as np
 from learner.experiments.benches import Bench
 from learner.experiments.robot_worlds import run_policy
 from learner.experiments.runner import evaluate_greedy, run_learning_episode
+from learner.experiments.seeds import add_seed_arguments, seed_range, seeds_label
 from learner.experiments.statistics import mean_ci, save_figure
 from learner.hedger import Hedger, HedgerParams
 from learner.jaql import JaqlAgent, JaqlParams, Phase
@@ -416,13 +417,8 @@ def add_common_arguments(parser: argparse.ArgumentParser, runs: int) -> None:
     parser.add_argument(
         "--evaluate-every", type=int, default=5, help="runs between evaluations, in both phases"
     )
-    parser.add_argument("--seeds", type=int, default=5, help="independent experiments")
-    parser.add_argument(
-        "--first-seed",
-        type=int,
-        default=0,
-        help="seed of the first experiment; the rest follow it (--first-seed 10 --seeds 10 "
-        "runs seeds 10-19, held out from the default run)",
+    add_seed_arguments(
+        parser, 5, "--first-seed 10 --seeds 10 runs seeds 10-19, held out from the default run"
     )
     parser.add_argument("--workers", type=int, default=2, help="processes running seeds")
     parser.add_argument("--plot", metavar="PATH", help="write the learning curve as PNG")
@@ -444,10 +440,9 @@ def add_obstacles_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _overrides(args: argparse.Namespace) -> dict[str, Any]:
-    if args.seeds < 1 or args.workers < 1:
-        raise ValueError(f"--seeds and --workers must be >= 1, got {args.seeds}, {args.workers}")
-    if args.first_seed < 0:
-        raise ValueError(f"--first-seed must be >= 0, got {args.first_seed}")
+    seed_range(args)  # a ValueError for a bad --seeds or --first-seed
+    if args.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {args.workers}")
     overrides = {
         "runs": args.runs,
         "evaluate_every": args.evaluate_every,
@@ -462,19 +457,6 @@ def run_seeds(protocol: RobotProtocol, seeds: range, workers: int) -> list[Exper
     with ProcessPoolExecutor(max_workers=workers) as pool:
         futures = [pool.submit(run_experiment, seed, protocol, True) for seed in seeds]
         return [future.result() for future in futures]
-
-
-def seed_range(args: argparse.Namespace) -> range:
-    """The seeds --seeds and --first-seed ask for."""
-    return range(args.first_seed, args.first_seed + args.seeds)
-
-
-def seeds_label(args: argparse.Namespace) -> str:
-    """How a plot's title names the seeds: "5 seeds", or "seeds 10-19" when held out."""
-    seeds = seed_range(args)
-    if len(seeds) == 1:
-        return "1 seed" if seeds.start == 0 else f"seed {seeds.start}"
-    return f"{len(seeds)} seeds" if seeds.start == 0 else f"seeds {seeds[0]}-{seeds[-1]}"
 
 
 def report(

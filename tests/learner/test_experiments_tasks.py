@@ -22,10 +22,10 @@ from learner.experiments.robot_tasks import (
     obstacles_protocol,
     obstacles_setup,
     run_experiment,
-    seeds_label,
     summarize_curves,
 )
 from learner.experiments.runner import evaluate_greedy, run_learning_episode
+from learner.experiments.seeds import seeds_label
 from learner.hedger import Hedger, HedgerParams
 from learner.jaql import Actor, JaqlAgent, JaqlParams, Phase
 from server.cli import main
@@ -252,3 +252,16 @@ def test_held_out_seeds_are_named_in_plot_titles():
     assert seeds_label(Namespace(seeds=10, first_seed=10)) == "seeds 10-19"
     assert seeds_label(Namespace(seeds=1, first_seed=8)) == "seed 8"
     assert seeds_label(Namespace(seeds=1, first_seed=0)) == "1 seed"
+
+
+def test_line_car_first_seed_runs_that_seed_alone(tmp_path):
+    # --first-seed 2 --seeds 1 is seed 2 of a longer run: run_seed(2) itself, whose total
+    # differs from seed 0's (so ignoring --first-seed fails).
+    path = tmp_path / "line.json"
+    argv = ["bench", "line-car", "--runs", "3", "--evaluate-every", "3", "--seeds", "1"]
+    assert main([*argv, "--first-seed", "2", "--workers", "1", "--json", str(path)]) == 0
+    figures = json.loads(path.read_text())
+    assert figures["config"]["first_seed"] == 2
+    protocol = LineCarProtocol(runs=3, evaluate_every=3)
+    assert figures["final_rewards"] == [run_seed(2, protocol)[-1]["reward"]]
+    assert figures["final_rewards"] != [run_seed(0, protocol)[-1]["reward"]]

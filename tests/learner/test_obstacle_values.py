@@ -22,7 +22,9 @@ from learner.experiments.obstacle_values import (
     oracle_figures,
     probe_views,
     straight_ahead,
+    train_and_probe,
 )
+from learner.experiments.robot_tasks import obstacles_protocol
 from learner.hedger import Hedger, HedgerParams
 from server.cli import main
 from sim.obstacles import ObstaclesEnv
@@ -147,7 +149,14 @@ def test_checks_by_hand():
 
 
 def _args(**changes) -> argparse.Namespace:
-    settings = {"seeds": 1, "workers": 1, "scans": 1, "demonstrations": 1, "at": [0, 5]}
+    settings = {
+        "seeds": 1,
+        "first_seed": 0,
+        "workers": 1,
+        "scans": 1,
+        "demonstrations": 1,
+        "at": [0, 5],
+    }
     return argparse.Namespace(**{**settings, **changes})
 
 
@@ -155,6 +164,7 @@ def _args(**changes) -> argparse.Namespace:
     ("change", "named"),
     [
         ({"seeds": 0}, "--seeds"),
+        ({"first_seed": -1}, "--first-seed"),
         ({"scans": 0}, "--scans"),
         ({"demonstrations": 0}, "--demonstrations"),
         ({"at": [0, -1]}, "--at"),
@@ -204,3 +214,18 @@ def test_the_oracle_reference_follows_its_tangent_rule():
     by_bearing = dict(zip(BEARINGS.tolist(), oracle["greedy_by_bearing"], strict=True))
     assert by_bearing[80] == 1.0 and by_bearing[100] == -1.0  # away from the cylinder's side
     assert by_bearing[0] == pytest.approx(0.0, abs=1e-9)  # beside the robot: no turn
+
+
+def test_first_seed_runs_that_seed_alone(tmp_path):
+    # --first-seed 2 --seeds 1 is seed 2 of a longer run: train_and_probe(2) itself, which
+    # differs from seed 0's (so ignoring --first-seed fails).
+    path = tmp_path / "values.json"
+    argv = ["bench", "obstacle-values", "--seeds", "1", "--first-seed", "2", "--workers", "1"]
+    argv += ["--scans", "1", "--demonstrations", "2", "--at", "0", "--json", str(path)]
+    assert main(argv) == 0
+    figures = json.loads(path.read_text())
+    assert figures["config"]["first_seed"] == 2
+    protocol = obstacles_protocol(1, learner="hedger-confident", demonstrations=2, runs=0)
+    seed_two = json.loads(json.dumps(train_and_probe(2, protocol, [0], 1)))
+    assert figures["per_seed"][0] == seed_two
+    assert seed_two != json.loads(json.dumps(train_and_probe(0, protocol, [0], 1)))
