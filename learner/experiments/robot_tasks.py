@@ -65,6 +65,7 @@ from sim.robot.world import RobotEnv
 PHASE_ONE_DRIVERS = ("policy", "demo")  # corridor: example policy (7.3.1) or joystick (7.3.2)
 CORRIDOR_DEMONSTRATIONS = {"policy": 30, "demo": 10}  # phase-one runs of 7.3.1 and 7.3.2
 SEED_STRIDE = 1_000_003  # keeps the generators of different seeds apart
+ACTION_WEIGHT = "action_weight"  # a LEARNERS key: 4.5.2's distance weight on the action
 
 LEARNERS: dict[str, dict[str, Any]] = {
     "hedger": {},  # every feature on (7.3, 7.4): LWA answers unsure predictions
@@ -74,8 +75,20 @@ LEARNERS: dict[str, dict[str, Any]] = {
     # mountain-car and line-car). Chosen on seeds 0-9, checked on 10-19 (README); on one
     # obstacle and on the joystick corridor it does worse than hedger-confident.
     "hedger-default-k30": {"use_lwa": False, "prefer_confident": True, "k": 30},
+    # The same with the action's distance weighted 3 (as mountain-car weights it): a
+    # query's neighbours then come from its own action, not only from the learner's dense
+    # phase-two points at the action it keeps taking, whose hull leaves every other action
+    # unsure (a lock-in the README traces). Steadier in homing's phase two, weaker after
+    # the demonstrations.
+    "hedger-default-k30-a3": {
+        "use_lwa": False,
+        "prefer_confident": True,
+        "k": 30,
+        ACTION_WEIGHT: 3.0,
+    },
 }
-"""HEDGER variants: overrides of HedgerParams."""
+"""HEDGER variants: overrides of HedgerParams, and ACTION_WEIGHT, the action's distance
+weight (4.5.2) with every state feature at 1."""
 
 CORRIDOR_REFERENCE = {
     "policy": "example policy mean 110.12, best 92; joystick 'optimum' 72.1 steps (7.3.1)",
@@ -219,6 +232,9 @@ def make_hedger(setup: Setup, protocol: RobotProtocol) -> Hedger:
     space, actions = setup.env.observation_space, setup.env.action_space
     dims = space.shape[0] + actions.shape[0]
     settings = {"k": max(10, dims + 2), **LEARNERS[protocol.learner]}  # a variant may set k
+    if ACTION_WEIGHT in settings:  # every state feature at weight 1, the action heavier
+        weight = settings.pop(ACTION_WEIGHT)
+        settings["input_weights"] = (1.0,) * space.shape[0] + (weight,) * actions.shape[0]
     params = HedgerParams(
         alpha=protocol.alpha,
         gamma=protocol.gamma,

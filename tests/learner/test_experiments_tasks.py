@@ -14,6 +14,7 @@ from gymnasium import spaces
 from learner.experiments.benches import all_benches
 from learner.experiments.line_car import LineCarProtocol, run_seed, table_rows
 from learner.experiments.robot_tasks import (
+    ACTION_WEIGHT,
     LEARNERS,
     corridor_protocol,
     corridor_setup,
@@ -104,6 +105,28 @@ def test_robot_learner_variants_set_their_switches(learner, lwa, confident_first
     hedger = make_hedger(obstacles_setup(0, protocol), protocol)
     params = hedger.params
     assert (params.use_lwa, params.prefer_confident, params.k) == (lwa, confident_first, k)
+
+
+@pytest.mark.parametrize("n_obstacles", [0, 1])
+def test_action_weight_variant_stretches_only_the_action_axis(n_obstacles):
+    """hedger-default-k30-a3 is hedger-default-k30 with the action's distance counted 3 times."""
+    plain, weighted = (
+        make_hedger(obstacles_setup(0, p), p)
+        for p in (
+            obstacles_protocol(n_obstacles, learner=name)
+            for name in ("hedger-default-k30", "hedger-default-k30-a3")
+        )
+    )
+    dims = 2 + 2 * n_obstacles
+    assert weighted.params.input_weights == (1.0,) * dims + (3.0,)
+    assert plain.params.input_weights is None
+    assert LEARNERS["hedger-default-k30-a3"][ACTION_WEIGHT] == 3.0  # not consumed by a build
+    state = (plain.state_low + plain.state_high) / 2
+    actions = np.array([[-0.5], [0.3]])
+    states = np.tile(state, (2, 1))
+    a, b = plain.scale(states, actions), weighted.scale(states, actions)
+    np.testing.assert_allclose(b[:, :dims], a[:, :dims])
+    np.testing.assert_allclose(np.diff(b[:, dims]), 3 * np.diff(a[:, dims]))
 
 
 @pytest.mark.parametrize("n_obstacles", [0, 1, 2])
