@@ -24,9 +24,13 @@ gamma 0.9. Five seeds: the joystick corridor after 10 runs, 4.4 of 5 with
 10 with it and 4.0 with ``hedger-default``. ``--learner hedger-default-k30`` (the default
 value, confident values first and k = 30) takes homing to 9.65 of 10 after the 5 joystick
 runs and 8.9 after 5 phase-two runs over 20 seeds, against 8.25 and 6.95 with k = 10; on one
-obstacle it falls from 3.0 of 10 after phase one to 0.6 after phase two. The example-policy
-corridor learns with neither: its actions are nearly a function of the bearing, so the
-neighbours lie on a thin slab and almost every query falls outside the hull.
+obstacle it falls from 3.0 of 10 after phase one to 0.6 after phase two. Homing's phase two
+circles on some seeds because the learner's own points leave every action but the one it
+takes unsure; ``--learner hedger-default-k30-a3`` weights the action's distance 3 times so
+that a query's neighbours share its action: over 20 seeds, 9.4 of 10 after 5 phase-two runs
+(98.8 steps) against 8.9 (135.5), and 9.1 against 9.65 after the demonstrations. The
+example-policy corridor learns with neither: its actions are nearly a function of the
+bearing, so the neighbours lie on a thin slab and almost every query falls outside the hull.
 """
 
 from __future__ import annotations
