@@ -482,7 +482,8 @@ def _read_member(archive: zipfile.ZipFile, info: zipfile.ZipInfo, budget: int) -
                     )
                 chunks.append(chunk)
     # zipfile signals an unsupported compression method with NotImplementedError and an
-    # encrypted member with RuntimeError: both are archives we refuse, not missing code
+    # encrypted member with RuntimeError. The header checks refuse both first; these are
+    # the backstop for archives we refuse, not missing code.
     except (zipfile.BadZipFile, OSError, EOFError, NotImplementedError, RuntimeError) as error:
         raise BundleError(f"bundle member {info.filename!r} is corrupt: {error}") from error
     return b"".join(chunks)

@@ -536,6 +536,18 @@ def test_an_encrypted_member_is_refused(tmp_path):
         read_bundle(bundle)
 
 
+def test_a_member_in_an_unsupported_compression_method_is_refused(tmp_path):
+    # 97 (WavPack) is a registered method that zipfile cannot read (it would raise
+    # NotImplementedError): the reader refuses it by its header, naming the method.
+    bundle = patch_central_header(saved_bundle(tmp_path), "log.jsonl", offset=10, value=97, size=2)
+    with zipfile.ZipFile(io.BytesIO(bundle)) as archive:
+        assert archive.getinfo("log.jsonl").compress_type == 97  # the forgery took
+    with pytest.raises(
+        BundleError, match=r"'log\.jsonl' uses compression method 97; only stored and deflated"
+    ):
+        read_bundle(bundle)
+
+
 def bundle_with(tmp_path: Path, **replace: bytes) -> bytes:
     members = members_of(saved_bundle(tmp_path))
     members.update({name.replace("_", "."): data for name, data in replace.items()})
