@@ -23,6 +23,7 @@ from learner.baselines import (
 from learner.experiments.line_car import LineCarProtocol
 from learner.experiments.mountain_car import LEARNERS as MOUNTAIN_CAR_LEARNERS
 from learner.experiments.mountain_car import MountainCarProtocol
+from learner.experiments.robot_tasks import HEADING_WEIGHT, distance_weights
 from learner.experiments.robot_tasks import LEARNERS as ROBOT_LEARNERS
 from learner.hedger import Hedger, HedgerParams
 from learner.jaql import ValueFunction
@@ -55,6 +56,8 @@ class WorldSpec:
     # Defaults of the task a world option picks (homing is the obstacle world with none):
     # applied on top of ``defaults`` when a session is created, under the person's choices.
     task_defaults: Callable[[dict[str, Any]], dict[str, Any]] = lambda _: {}
+    # HEDGER settings of that task, beyond ``hedger``; recorded in the session's log header.
+    task_hedger: Callable[[dict[str, Any]], dict[str, Any]] = lambda _: {}
 
     @property
     def robot(self) -> bool:
@@ -100,12 +103,16 @@ def _indexed_starts(count: int) -> Callable[[gym.Env], list[dict[str, Any]]]:
     return lambda _: [{"evaluation": i} for i in range(count)]
 
 
-HOMING_DEFAULTS = {
-    key: ROBOT_LEARNERS["hedger-default-k30"][key] for key in ("k", "use_lwa", "prefer_confident")
-}
+_HOMING_LEARNER = ROBOT_LEARNERS["hedger-default-k30-h5"]
+HOMING_DEFAULTS = {key: _HOMING_LEARNER[key] for key in ("k", "use_lwa", "prefer_confident")}
 """Homing's learner (7.4.1): the constant default where HEDGER is unsure, confident values
-first and k = 30 (`jaql bench obstacles --obstacles 0 --learner hedger-default-k30`: 9.9 of 10
-after 5 demonstrations against 3.7 with LWA). It does worse with obstacles, which keep LWA."""
+first and k = 30 (`jaql bench obstacles --obstacles 0 --learner hedger-default-k30-h5`: 10 of
+10 after 5 demonstrations and 5 phase-two runs on seeds 0-9, against 3.7 and 6.6 with LWA).
+It does worse with obstacles, which keep LWA."""
+HOMING_HEDGER = {HEADING_WEIGHT: _HOMING_LEARNER[HEADING_WEIGHT]}
+"""and its HEDGER setting: the headings' distance weight (4.5.2), 5 against the other
+inputs' 1, so a query's neighbours face the goal as it does (README, "Line-car and the robot
+tasks")."""
 
 CORRIDOR_SIZE = [
     _param("corridor_length", "float", 10.0, 3.0, 20.0, "corridor length [m]"),
@@ -237,6 +244,7 @@ WORLDS: dict[str, WorldSpec] = {
         evaluation=_indexed_starts(10),
         demonstration_start=lambda _: None,
         task_defaults=lambda p: HOMING_DEFAULTS if p["n_obstacles"] == 0 else {},
+        task_hedger=lambda p: HOMING_HEDGER if p["n_obstacles"] == 0 else {},
     ),
 }
 
@@ -308,12 +316,14 @@ UNRECORDED_HEDGER: dict[str, dict[str, Any]] = {"mountain-car": {"input_weights"
 they differ from the world's settings now (mountain-car's velocity weight came later)."""
 
 
-def hedger_settings(world: str) -> dict[str, Any]:
+def hedger_settings(world: str, parameters: Parameters | None = None) -> dict[str, Any]:
     """A new session's HEDGER settings beyond its parameters, as its log header records them
-    (JSON: tuples become lists)."""
+    (JSON: tuples become lists): the world's, and with the session's parameters its task's."""
+    spec = WORLDS[world]
+    task = spec.task_hedger(parameters.model_dump()) if parameters is not None else {}
     return {
         key: list(value) if isinstance(value, tuple) else value
-        for key, value in WORLDS[world].hedger.items()
+        for key, value in {**spec.hedger, **task}.items()
         if key != "k"  # k is a parameter
     }
 
@@ -334,13 +344,19 @@ def hedger_arguments(settings: dict[str, Any]) -> dict[str, Any]:
 def check_hedger_settings(settings: Any) -> None:
     """ValueError unless settings can be a saved session's HEDGER settings (an imported
     bundle's header is not trusted)."""
-    allowed = {key for spec in WORLDS.values() for key in spec.hedger} - {"k"}
+    allowed = {key for spec in WORLDS.values() for key in spec.hedger} - {"k"} | {HEADING_WEIGHT}
     if not isinstance(settings, dict) or not set(settings) <= allowed:
         raise ValueError(
             f"HEDGER settings must be a mapping with keys among {sorted(allowed)}, got {settings!r}"
         )
+    arguments = hedger_arguments(settings)
+    weight = arguments.pop(HEADING_WEIGHT, 1.0)
+    if isinstance(weight, bool) or not isinstance(weight, int | float) or not 0 < weight < math.inf:
+        raise ValueError(
+            f"HEDGER settings: {HEADING_WEIGHT} must be a positive number, got {weight!r}"
+        )
     try:
-        HedgerParams(**hedger_arguments(settings))
+        HedgerParams(**arguments)
     except TypeError as error:
         raise ValueError(f"HEDGER settings {settings!r} are not valid: {error}") from error
 
@@ -368,9 +384,12 @@ def build_value_function(
     box, actions = env.observation_space, env.action_space
     bounds = (box.low, box.high, actions.low, actions.high)
     if learner == "hedger":
-        extra = hedger_arguments(hedger_settings(world) if hedger is None else hedger)
+        extra = hedger_arguments(hedger_settings(world, p) if hedger is None else hedger)
         if "input_weights" in extra and len(extra["input_weights"]) != box.shape[0] + 1:
             del extra["input_weights"]
+        heading_weight = extra.pop(HEADING_WEIGHT, 1.0)
+        if heading_weight != 1.0:  # the world's headings, however many obstacle slots it has
+            extra["input_weights"] = distance_weights(env.unwrapped, 1.0, heading_weight)
         params = HedgerParams(
             k=max(p.k, box.shape[0] + actions.shape[0] + 2),
             alpha=p.alpha,

@@ -132,6 +132,8 @@ class CorridorEnv(RobotEnv):
     ``max_steps`` and any other field of ``CorridorParams``.
     """
 
+    heading_features: tuple[int, ...] = (2,)  # the observation's one heading: the bearing
+
     def __init__(self, params: CorridorParams | None = None, **overrides: Any) -> None:
         params = params or CorridorParams()
         if overrides:

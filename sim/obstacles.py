@@ -151,6 +151,11 @@ class ObstaclesEnv(RobotEnv):
         self.observation_space = spaces.Box(np.array(low), np.array(high), dtype=np.float64)
         self.last_detections: ObstacleDetections | None = None
 
+    @property
+    def heading_features(self) -> tuple[int, ...]:
+        """Indices of the observation's headings: the goal's, then each obstacle slot's."""
+        return (1, *range(3, 2 + 2 * self.params.n_obstacles, 2))
+
     def evaluation_setup(self, index: int) -> dict[str, Any]:
         """Reset options of the index-th fixed evaluation run (pose, goal, obstacles)."""
         if not 0 <= index < len(EVALUATION_STARTS):

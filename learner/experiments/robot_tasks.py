@@ -28,7 +28,10 @@ obstacle it falls from 3.0 of 10 after phase one to 0.6 after phase two. Homing'
 circles on some seeds because the learner's own points leave every action but the one it
 takes unsure; ``--learner hedger-default-k30-a3`` weights the action's distance 3 times so
 that a query's neighbours share its action: over 20 seeds, 9.4 of 10 after 5 phase-two runs
-(98.8 steps) against 8.9 (135.5), and 9.1 against 9.65 after the demonstrations. The
+(98.8 steps) against 8.9 (135.5), and 9.1 against 9.65 after the demonstrations.
+``--learner hedger-default-k30-h5``, homing's learner, weights the headings' distance 5 times
+instead, so that a query's neighbours face the goal as it does: 10 of 10 at every phase-two
+evaluation on all 20 seeds, and 9.65 after the demonstrations. The
 example-policy corridor learns with neither: its actions are nearly a function of the
 bearing, so the neighbours lie on a thin slab and almost every query falls outside the hull.
 """
@@ -70,6 +73,7 @@ PHASE_ONE_DRIVERS = ("policy", "demo")  # corridor: example policy (7.3.1) or jo
 CORRIDOR_DEMONSTRATIONS = {"policy": 30, "demo": 10}  # phase-one runs of 7.3.1 and 7.3.2
 SEED_STRIDE = 1_000_003  # keeps the generators of different seeds apart
 ACTION_WEIGHT = "action_weight"  # a LEARNERS key: 4.5.2's distance weight on the action
+HEADING_WEIGHT = "heading_weight"  # a LEARNERS key: the same weight on every heading feature
 
 LEARNERS: dict[str, dict[str, Any]] = {
     "hedger": {},  # every feature on (7.3, 7.4): LWA answers unsure predictions
@@ -90,9 +94,21 @@ LEARNERS: dict[str, dict[str, Any]] = {
         "k": 30,
         ACTION_WEIGHT: 3.0,
     },
+    # hedger-default-k30 with every heading feature's distance weighted 5: a query's
+    # neighbours then face the goal as it does. Each input is scaled by its range (2 pi,
+    # 4.5 m), so unweighted 0.4 rad of heading counts as 29 cm of distance, and the fit
+    # mixes states the demonstrator turned at differently; greedy runs drift off the goal's
+    # bearing and loop. Homing's learner: chosen on seeds 0-9, checked on 10-19 (README).
+    "hedger-default-k30-h5": {
+        "use_lwa": False,
+        "prefer_confident": True,
+        "k": 30,
+        HEADING_WEIGHT: 5.0,
+    },
 }
-"""HEDGER variants: overrides of HedgerParams, and ACTION_WEIGHT, the action's distance
-weight (4.5.2) with every state feature at 1."""
+"""HEDGER variants: overrides of HedgerParams, and two distance weights (4.5.2) over the
+other inputs' 1: ACTION_WEIGHT on the action and HEADING_WEIGHT on the world's heading
+features (``heading_features``: the goal's and obstacles' headings, the corridor's bearing)."""
 
 CORRIDOR_REFERENCE = {
     "policy": "example policy mean 110.12, best 92; joystick 'optimum' 72.1 steps (7.3.1)",
@@ -223,6 +239,18 @@ SETUPS: dict[str, Callable[[int, RobotProtocol], Setup]] = {
 }
 
 
+def distance_weights(
+    env: RobotEnv, action_weight: float, heading_weight: float
+) -> tuple[float, ...]:
+    """4.5.2's per-input distance weights over (features, action): 1 for every feature but
+    the world's headings, which take heading_weight; the action takes action_weight."""
+    features = env.observation_space.shape[0]
+    weights = np.ones(features + env.action_space.shape[0])
+    weights[list(env.heading_features)] = heading_weight
+    weights[features:] = action_weight
+    return tuple(float(w) for w in weights)
+
+
 def make_hedger(setup: Setup, protocol: RobotProtocol) -> Hedger:
     """HEDGER over (features, turn rate) for the protocol's learner variant, with the
     world's declared reward range, the step cap as the n-step horizon and k = max(10,
@@ -236,9 +264,9 @@ def make_hedger(setup: Setup, protocol: RobotProtocol) -> Hedger:
     space, actions = setup.env.observation_space, setup.env.action_space
     dims = space.shape[0] + actions.shape[0]
     settings = {"k": max(10, dims + 2), **LEARNERS[protocol.learner]}  # a variant may set k
-    if ACTION_WEIGHT in settings:  # every state feature at weight 1, the action heavier
-        weight = settings.pop(ACTION_WEIGHT)
-        settings["input_weights"] = (1.0,) * space.shape[0] + (weight,) * actions.shape[0]
+    weights = settings.pop(ACTION_WEIGHT, 1.0), settings.pop(HEADING_WEIGHT, 1.0)
+    if weights != (1.0, 1.0):
+        settings["input_weights"] = distance_weights(setup.env, *weights)
     params = HedgerParams(
         alpha=protocol.alpha,
         gamma=protocol.gamma,

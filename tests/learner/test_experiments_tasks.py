@@ -15,6 +15,7 @@ from learner.experiments.benches import all_benches
 from learner.experiments.line_car import LineCarProtocol, run_seed, table_rows
 from learner.experiments.robot_tasks import (
     ACTION_WEIGHT,
+    HEADING_WEIGHT,
     LEARNERS,
     corridor_protocol,
     corridor_setup,
@@ -30,6 +31,8 @@ from learner.experiments.seeds import seeds_label
 from learner.hedger import Hedger, HedgerParams
 from learner.jaql import Actor, JaqlAgent, JaqlParams, Phase
 from server.cli import main
+from sim.corridor import CorridorEnv
+from sim.obstacles import ObstaclesEnv
 
 STAND_STILL = -10.0  # line-car: a = 0 from p = 1 for 200 steps pays -(1^2) * 0.05 * 200
 
@@ -127,6 +130,41 @@ def test_action_weight_variant_stretches_only_the_action_axis(n_obstacles):
     a, b = plain.scale(states, actions), weighted.scale(states, actions)
     np.testing.assert_allclose(b[:, :dims], a[:, :dims])
     np.testing.assert_allclose(np.diff(b[:, dims]), 3 * np.diff(a[:, dims]))
+
+
+@pytest.mark.parametrize("n_obstacles", [0, 1, 2])
+def test_heading_weight_variant_stretches_only_the_heading_axes(n_obstacles):
+    """hedger-default-k30-h5 is hedger-default-k30 with every heading's distance counted 5
+    times: the goal heading (feature 1) and each obstacle slot's (features 3 and 5)."""
+    protocols = [
+        obstacles_protocol(n_obstacles, learner=name)
+        for name in ("hedger-default-k30", "hedger-default-k30-h5")
+    ]
+    plain, weighted = (make_hedger(obstacles_setup(0, p), p) for p in protocols)
+    assert LEARNERS["hedger-default-k30-h5"][HEADING_WEIGHT] == 5.0  # not consumed by a build
+    headings = [1, 3, 5][: 1 + n_obstacles]
+    rng = np.random.default_rng(0)
+    states = rng.uniform(plain.state_low, plain.state_high, size=(2, plain.state_low.size))
+    actions = np.array([[-0.5], [0.3]])
+    a, b = plain.scale(states, actions), weighted.scale(states, actions)
+    ratio = np.diff(b, axis=0)[0] / np.diff(a, axis=0)[0]
+    expected = np.ones(a.shape[1])
+    expected[headings] = 5.0
+    np.testing.assert_allclose(ratio, expected)
+
+
+def test_heading_features_are_the_angles_of_each_world():
+    """The indices a heading weight applies to are the observation's angles: the corridor's
+    bearing in [-pi/2, pi/2], the goal heading in [-pi/2, 3 pi/2), obstacle headings in
+    [0, pi]; every other feature is a distance, from 0."""
+    worlds = [CorridorEnv(), *(ObstaclesEnv(n_obstacles=n) for n in (0, 1, 2))]
+    for env in worlds:
+        space = env.observation_space
+        angles = set(env.heading_features)
+        for i in range(space.shape[0]):
+            span = (space.low[i], space.high[i])
+            is_angle = span in {(-np.pi / 2, np.pi / 2), (-np.pi / 2, 1.5 * np.pi), (0, np.pi)}
+            assert (i in angles) == is_angle, (type(env).__name__, i, span)
 
 
 @pytest.mark.parametrize("n_obstacles", [0, 1, 2])

@@ -62,15 +62,22 @@ def test_sessions_take_the_protocol_defaults_and_the_persons_choices(new_session
 
 
 def test_homing_takes_its_own_learner_unless_the_person_chose(client, new_session):
-    # No obstacle is homing (7.4.1), whose bench learner is hedger-default-k30; with
-    # obstacles the world keeps LWA and k = 10, and a person's choice always wins.
+    # No obstacle is homing (7.4.1), whose bench learner is hedger-default-k30-h5; with
+    # obstacles the world keeps LWA, k = 10 and equal distance weights, and a person's
+    # choice always wins.
     homing = new_session("obstacles", n_obstacles=0)
     assert (homing["parameters"]["k"], homing["parameters"]["use_lwa"]) == (30, False)
     assert homing["parameters"]["prefer_confident"]
-    params = store_of(client).get(homing["id"]).value_function.params
+    session = store_of(client).get(homing["id"])
+    params = session.value_function.params
     assert (params.k, params.use_lwa, params.prefer_confident) == (30, False, True)
+    # (goal distance, goal heading, turn rate): the heading's distance counts 5 times
+    assert params.input_weights == (1.0, 5.0, 1.0)
+    assert session.hedger["heading_weight"] == 5.0  # recorded, so a replay rebuilds it
     one = new_session("obstacles", n_obstacles=1)["parameters"]
     assert (one["k"], one["use_lwa"]) == (10, True)
+    one_params = store_of(client).get(new_session("obstacles", n_obstacles=1)["id"])
+    assert one_params.value_function.params.input_weights is None
     chosen = new_session("obstacles", n_obstacles=0, k=12, use_lwa=True)["parameters"]
     assert (chosen["k"], chosen["use_lwa"]) == (12, True)
 
@@ -544,6 +551,18 @@ def test_a_session_saved_before_its_header_recorded_hedger_keeps_the_weights_it_
         assert restored.horizon == params.horizon  # what did not change stays the world's
 
 
+def test_a_homing_session_rebuilt_from_its_log_keeps_the_heading_weight(tmp_path):
+    with make_client(tmp_path) as first:
+        body = {"world": "obstacles", "parameters": {"n_obstacles": 0}}
+        sid = first.post("/api/sessions", json=body).json()["id"]
+        assert store_of(first).get(sid).value_function.params.input_weights == (1.0, 5.0, 1.0)
+    directory = tmp_path / "sessions" / sid
+    for saved in [*directory.glob("learner-*.npz"), directory / STATE_META]:
+        saved.unlink(missing_ok=True)  # so the learner is rebuilt from the log, not loaded
+    with make_client(tmp_path) as second:
+        assert store_of(second).get(sid).value_function.params.input_weights == (1.0, 5.0, 1.0)
+
+
 # ---- download and import ----------------------------------------------------------------
 def test_download_holds_log_manifest_table_and_learner(client, trained):
     client.post(f"/api/sessions/{trained}/evaluate")
@@ -590,7 +609,16 @@ def test_hostile_imports_are_refused_and_leave_nothing(client, tmp_path):
 
 
 @pytest.mark.parametrize(
-    "hedger", [{"evil": 1}, {"input_weights": [0.0, 1.0, 1.0]}, {"horizon": -3}, [1, 2]]
+    "hedger",
+    [
+        {"evil": 1},
+        {"input_weights": [0.0, 1.0, 1.0]},
+        {"horizon": -3},
+        [1, 2],
+        {"heading_weight": -1.0},
+        {"heading_weight": "wide"},
+        {"heading_weight": True},
+    ],
 )
 def test_an_import_with_bad_hedger_settings_is_refused_and_leaves_nothing(client, trained, hedger):
     data = client.get(f"/api/sessions/{trained}/log").content
