@@ -56,8 +56,6 @@ class WorldSpec:
     # Defaults of the task a world option picks (homing is the obstacle world with none):
     # applied on top of ``defaults`` when a session is created, under the person's choices.
     task_defaults: Callable[[dict[str, Any]], dict[str, Any]] = lambda _: {}
-    # HEDGER settings of that task, beyond ``hedger``; recorded in the session's log header.
-    task_hedger: Callable[[dict[str, Any]], dict[str, Any]] = lambda _: {}
 
     @property
     def robot(self) -> bool:
@@ -109,10 +107,11 @@ HOMING_DEFAULTS = {key: _HOMING_LEARNER[key] for key in ("k", "use_lwa", "prefer
 first and k = 30 (`jaql bench obstacles --obstacles 0 --learner hedger-default-k30-h5`: 10 of
 10 after 5 demonstrations and 5 phase-two runs on seeds 0-9, against 3.7 and 6.6 with LWA).
 It does worse with obstacles, which keep LWA."""
-HOMING_HEDGER = {HEADING_WEIGHT: _HOMING_LEARNER[HEADING_WEIGHT]}
-"""and its HEDGER setting: the headings' distance weight (4.5.2), 5 against the other
-inputs' 1, so a query's neighbours face the goal as it does (README, "Line-car and the robot
-tasks")."""
+OBSTACLE_HEADING_WEIGHT = _HOMING_LEARNER[HEADING_WEIGHT]
+"""The obstacle world's headings count 5 times in HEDGER's distances (4.5.2), with or without
+obstacles, so a query's neighbours face the goal and the obstacles as it does (README, "Line-car
+and the robot tasks"): `hedger-default-k30-h5` for homing, `hedger-confident-h5` with
+obstacles."""
 
 CORRIDOR_SIZE = [
     _param("corridor_length", "float", 10.0, 3.0, 20.0, "corridor length [m]"),
@@ -240,11 +239,14 @@ WORLDS: dict[str, WorldSpec] = {
             "sigma": 0.03,
             "prefer_confident": True,
         },
-        hedger={"reward_bounds": (-1.0, 1.0), "horizon": 600},
+        hedger={
+            "reward_bounds": (-1.0, 1.0),
+            "horizon": 600,
+            HEADING_WEIGHT: OBSTACLE_HEADING_WEIGHT,
+        },
         evaluation=_indexed_starts(10),
         demonstration_start=lambda _: None,
         task_defaults=lambda p: HOMING_DEFAULTS if p["n_obstacles"] == 0 else {},
-        task_hedger=lambda p: HOMING_HEDGER if p["n_obstacles"] == 0 else {},
     ),
 }
 
@@ -311,19 +313,21 @@ def saved_parameters(stored: dict[str, Any]) -> Parameters:
     return Parameters(**{**ADDED_PARAMETERS, **stored})
 
 
-UNRECORDED_HEDGER: dict[str, dict[str, Any]] = {"mountain-car": {"input_weights": [1.0, 1.0, 3.0]}}
+UNRECORDED_HEDGER: dict[str, dict[str, Any]] = {
+    "mountain-car": {"input_weights": [1.0, 1.0, 3.0]},
+    "obstacles": {HEADING_WEIGHT: 1.0},
+}
 """HEDGER settings a world's sessions ran with before their log header recorded them, where
-they differ from the world's settings now (mountain-car's velocity weight came later)."""
+they differ from the world's settings now (mountain-car's velocity weight and the obstacle
+world's heading weight came later)."""
 
 
-def hedger_settings(world: str, parameters: Parameters | None = None) -> dict[str, Any]:
+def hedger_settings(world: str) -> dict[str, Any]:
     """A new session's HEDGER settings beyond its parameters, as its log header records them
-    (JSON: tuples become lists): the world's, and with the session's parameters its task's."""
-    spec = WORLDS[world]
-    task = spec.task_hedger(parameters.model_dump()) if parameters is not None else {}
+    (JSON: tuples become lists)."""
     return {
         key: list(value) if isinstance(value, tuple) else value
-        for key, value in {**spec.hedger, **task}.items()
+        for key, value in WORLDS[world].hedger.items()
         if key != "k"  # k is a parameter
     }
 
@@ -344,7 +348,7 @@ def hedger_arguments(settings: dict[str, Any]) -> dict[str, Any]:
 def check_hedger_settings(settings: Any) -> None:
     """ValueError unless settings can be a saved session's HEDGER settings (an imported
     bundle's header is not trusted)."""
-    allowed = {key for spec in WORLDS.values() for key in spec.hedger} - {"k"} | {HEADING_WEIGHT}
+    allowed = {key for spec in WORLDS.values() for key in spec.hedger} - {"k"}
     if not isinstance(settings, dict) or not set(settings) <= allowed:
         raise ValueError(
             f"HEDGER settings must be a mapping with keys among {sorted(allowed)}, got {settings!r}"
@@ -384,7 +388,7 @@ def build_value_function(
     box, actions = env.observation_space, env.action_space
     bounds = (box.low, box.high, actions.low, actions.high)
     if learner == "hedger":
-        extra = hedger_arguments(hedger_settings(world, p) if hedger is None else hedger)
+        extra = hedger_arguments(hedger_settings(world) if hedger is None else hedger)
         if "input_weights" in extra and len(extra["input_weights"]) != box.shape[0] + 1:
             del extra["input_weights"]
         heading_weight = extra.pop(HEADING_WEIGHT, 1.0)

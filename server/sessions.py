@@ -227,7 +227,7 @@ class Session:
             "name": name or f"{world} with {learner}",
             "created": time.time(),
             "parameters": parameters.model_dump(),
-            "hedger": hedger_settings(world, parameters),  # a replay rebuilds the same HEDGER
+            "hedger": hedger_settings(world),  # so a replay rebuilds the HEDGER it ran with
         }
         SessionLog(directory / LOG_NAME).append(header)
         return cls.restore(directory)

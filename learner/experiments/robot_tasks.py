@@ -31,7 +31,9 @@ that a query's neighbours share its action: over 20 seeds, 9.4 of 10 after 5 pha
 (98.8 steps) against 8.9 (135.5), and 9.1 against 9.65 after the demonstrations.
 ``--learner hedger-default-k30-h5``, homing's learner, weights the headings' distance 5 times
 instead, so that a query's neighbours face the goal as it does: 10 of 10 at every phase-two
-evaluation on all 20 seeds, and 9.65 after the demonstrations. The
+evaluation on all 20 seeds, and 9.65 after the demonstrations. ``hedger-confident-h5``
+weights the headings the same way on the obstacle tasks: one obstacle over 10 seeds, 7.6 of
+10 after 15 + 20 runs against 5.2; two obstacles (5 seeds), 4.0 against 0.8. The
 example-policy corridor learns with neither: its actions are nearly a function of the
 bearing, so the neighbours lie on a thin slab and almost every query falls outside the hull.
 """
@@ -105,6 +107,10 @@ LEARNERS: dict[str, dict[str, Any]] = {
         "k": 30,
         HEADING_WEIGHT: 5.0,
     },
+    # hedger-confident with homing's heading weight: the obstacle tasks' learner, and the
+    # studio's (README). On the joystick corridor the bearing weighted 5 did worse (seed 1:
+    # 0 of 5 at 7 of its 10 evaluations, against 5 of 5 at 8 without it).
+    "hedger-confident-h5": {"prefer_confident": True, HEADING_WEIGHT: 5.0},
 }
 """HEDGER variants: overrides of HedgerParams, and two distance weights (4.5.2) over the
 other inputs' 1: ACTION_WEIGHT on the action and HEADING_WEIGHT on the world's heading

@@ -63,8 +63,8 @@ def test_sessions_take_the_protocol_defaults_and_the_persons_choices(new_session
 
 def test_homing_takes_its_own_learner_unless_the_person_chose(client, new_session):
     # No obstacle is homing (7.4.1), whose bench learner is hedger-default-k30-h5; with
-    # obstacles the world keeps LWA, k = 10 and equal distance weights, and a person's
-    # choice always wins.
+    # obstacles the world keeps LWA and k = 10 (hedger-confident-h5), and a person's choice
+    # always wins. Every heading's distance counts 5 times, with or without obstacles.
     homing = new_session("obstacles", n_obstacles=0)
     assert (homing["parameters"]["k"], homing["parameters"]["use_lwa"]) == (30, False)
     assert homing["parameters"]["prefer_confident"]
@@ -77,7 +77,10 @@ def test_homing_takes_its_own_learner_unless_the_person_chose(client, new_sessio
     one = new_session("obstacles", n_obstacles=1)["parameters"]
     assert (one["k"], one["use_lwa"]) == (10, True)
     one_params = store_of(client).get(new_session("obstacles", n_obstacles=1)["id"])
-    assert one_params.value_function.params.input_weights is None
+    # (goal distance, goal heading, obstacle distance, obstacle heading, turn rate)
+    assert one_params.value_function.params.input_weights == (1.0, 5.0, 1.0, 5.0, 1.0)
+    corridor = store_of(client).get(new_session("corridor")["id"])
+    assert corridor.value_function.params.input_weights is None  # the bearing: weight 1
     chosen = new_session("obstacles", n_obstacles=0, k=12, use_lwa=True)["parameters"]
     assert (chosen["k"], chosen["use_lwa"]) == (12, True)
 
@@ -561,6 +564,15 @@ def test_a_homing_session_rebuilt_from_its_log_keeps_the_heading_weight(tmp_path
         saved.unlink(missing_ok=True)  # so the learner is rebuilt from the log, not loaded
     with make_client(tmp_path) as second:
         assert store_of(second).get(sid).value_function.params.input_weights == (1.0, 5.0, 1.0)
+    log_path = directory / "log.jsonl"
+    lines = log_path.read_text().splitlines()
+    header = json.loads(lines[0])
+    del header["hedger"]  # as a session saved before headers recorded HEDGER's settings
+    log_path.write_text("\n".join([json.dumps(header), *lines[1:]]) + "\n")
+    for saved in [*directory.glob("learner-*.npz"), directory / STATE_META]:
+        saved.unlink(missing_ok=True)
+    with make_client(tmp_path) as third:  # it ran with equal weights, and keeps them
+        assert store_of(third).get(sid).value_function.params.input_weights is None
 
 
 # ---- download and import ----------------------------------------------------------------
