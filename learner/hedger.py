@@ -14,7 +14,7 @@ import json
 import math
 import numbers
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from enum import IntEnum
 from pathlib import Path
 from typing import NamedTuple
@@ -78,6 +78,10 @@ class HedgerParams:
     prefer_confident: bool = False  # True: the greedy search ranks every confident value
     # above every unsure one (ours; False is algorithm 9 as printed, where an unsure LWA or
     # default value can win the max over actions whose values HEDGER knows)
+    lwa_ranks_unknown: bool = False  # True (with prefer_confident): at a state where no
+    # action's value is confident, the greedy action is the one LWA ranks highest, though its
+    # value stays the unsure answer (ours; False takes the first of equal defaults, -1 in
+    # the robot worlds, which circles). Acting only: backups still see the default
     unsure_update_from_default: bool = False  # True: a backup at an (s, a) where HEDGER is
     # unsure starts from default_q, as algorithm 7's prediction would, even with use_lwa
     # (ours; False is algorithm 8 with LWA's average as q_t). In a reverse-cache sweep LWA's
@@ -110,6 +114,10 @@ class HedgerParams:
             (
                 self.horizon is None or self.horizon >= 1,
                 f"horizon must be >= 1, got {self.horizon}",
+            ),
+            (
+                self.prefer_confident or not self.lwa_ranks_unknown,
+                "lwa_ranks_unknown needs prefer_confident=True (it tells unsure values apart)",
             ),
         ]
         for ok, message in checks:
@@ -440,7 +448,23 @@ class Hedger:
         state = _rows(state, len(self.state_low), "state")[0]
         objective = self._search_objective()
         found = self._greedy_searching(state, objective)
+        if self._knows_nothing(found.value, objective):
+            found = found._replace(action=self._lwa_ranked_action(state))
         return found._replace(value=objective.restore_one(found.value))
+
+    def _knows_nothing(self, best: float, objective: SearchObjective) -> bool:
+        """Whether lwa_ranks_unknown applies: the search's best value, every confident one
+        ranking above every unsure one, is itself unsure."""
+        return self.params.lwa_ranks_unknown and best < objective.q_min and len(self.tree) > 0
+
+    def _lwa_ranked_action(self, state: FloatArray) -> FloatArray:
+        """The greedy action at one state with LWA answering the unsure values."""
+        params = self.params
+        self.params = replace(params, use_lwa=True)
+        try:
+            return self._greedy_searching(state, self._search_objective()).action
+        finally:
+            self.params = params
 
     def _greedy_searching(self, state: FloatArray, objective: SearchObjective) -> GreedyAction:
         """Algorithm 9 at one state over the search objective's values (not restored)."""
@@ -471,6 +495,12 @@ class Hedger:
             self.params.search,
             one_state=lambda i: self._greedy_searching(states[i], objective),
         )
+        unknown = [i for i, v in enumerate(found.values) if self._knows_nothing(v, objective)]
+        if unknown:
+            actions = found.actions.copy()
+            for i in unknown:
+                actions[i] = self._lwa_ranked_action(states[i])
+            found = found._replace(actions=actions)
         return found._replace(values=objective.restore(found.values))
 
     def _answer(self, scaled_queries: FloatArray) -> FloatArray:

@@ -93,6 +93,8 @@ def test_speed_table_is_the_json() -> None:
         ("homing-default-k30-held", 10),
         ("homing-default-k30-h5", 10),
         ("homing-default-k30-h5-held", 10),
+        ("homing-ranked", 10),
+        ("homing-ranked-held", 10),
         ("homing-default-k30-a3", 10),
         ("homing-default-k30-a3-held", 10),
         ("obstacles1-confident", 10),

@@ -107,6 +107,16 @@ LEARNERS: dict[str, dict[str, Any]] = {
         "k": 30,
         HEADING_WEIGHT: 5.0,
     },
+    # hedger-default-k30-h5 where no action is known: the greedy action is the one LWA
+    # ranks highest (HedgerParams.lwa_ranks_unknown), not the first of equal defaults, which
+    # circles. Acting only; the backups still see the default (README).
+    "hedger-default-k30-h5-ranked": {
+        "use_lwa": False,
+        "prefer_confident": True,
+        "lwa_ranks_unknown": True,
+        "k": 30,
+        HEADING_WEIGHT: 5.0,
+    },
     # hedger-confident with homing's heading weight: the obstacle tasks' learner, and the
     # studio's (README). On the joystick corridor the bearing weighted 5 did worse (seed 1:
     # 0 of 5 at 7 of its 10 evaluations, against 5 of 5 at 8 without it).

@@ -1,6 +1,7 @@
 """HEDGER prediction and training (algorithms 7-8) against hand computations and lstsq."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -466,3 +467,42 @@ def test_prefer_confident_reports_true_values_even_above_the_q_bounds(tmp_path):
     hedger.save(tmp_path / "q.npz")
     loaded = Hedger.load(tmp_path / "q.npz")
     assert loaded.greedy(state) == found
+
+
+def five_points(**switches) -> Hedger:
+    """Too few points for LWR anywhere, their values rising with the action."""
+    params = HedgerParams(reward_bounds=(-1.0, 1.0), use_lwa=False, **switches)
+    hedger = Hedger(*UNIT, params)
+    for point in np.random.default_rng(4).uniform(0, 1, size=(5, 3)):
+        hedger.add_point(point[:2], point[2:], float(point[2]) - 0.5)
+    return hedger
+
+
+@pytest.mark.parametrize("batched", [False, True])
+def test_lwa_ranks_the_actions_where_no_value_is_confident(batched):
+    state = np.array([0.5, 0.5])
+
+    def greedy(hedger):
+        if batched:
+            found = hedger.greedy_many(state[None])
+            return found.actions[0], found.values[0]
+        found = hedger.greedy(state)
+        return found.action, found.value
+
+    plain_action, plain_value = greedy(five_points(prefer_confident=True))
+    assert plain_action[0] == 0.0 and plain_value == 0.0  # the first of equal defaults
+    # The oracle: the greedy action of the same points with LWA answering unsure values.
+    lwa = five_points(prefer_confident=True)
+    lwa.params = replace(lwa.params, use_lwa=True)
+    lwa_action, lwa_value = greedy(lwa)
+    assert lwa_action[0] > 0.0 and lwa_value != 0.0
+    ranked = five_points(prefer_confident=True, lwa_ranks_unknown=True)
+    action, value = greedy(ranked)
+    assert action[0] == pytest.approx(lwa_action[0], abs=1e-9)
+    assert value == 0.0  # the value stays the unsure answer: backups see the default
+    assert ranked.params.use_lwa is False  # restored after the ranking
+
+
+def test_lwa_ranks_unknown_needs_prefer_confident():
+    with pytest.raises(ValueError, match="lwa_ranks_unknown needs prefer_confident"):
+        HedgerParams(lwa_ranks_unknown=True)
