@@ -1,5 +1,6 @@
 """HEDGER prediction and training (algorithms 7-8) against hand computations and lstsq."""
 
+import functools
 import json
 from dataclasses import replace
 
@@ -419,16 +420,19 @@ def known_lower_half(prefer_confident: bool) -> Hedger:
     return hedger
 
 
+def greedy_at(hedger: Hedger, state: np.ndarray, batched: bool) -> tuple[np.ndarray, float]:
+    """The greedy action and value at one state, by the single or the batched search."""
+    if batched:
+        found = hedger.greedy_many(state[None])
+        return found.actions[0], found.values[0]
+    found = hedger.greedy(state)
+    return found.action, found.value
+
+
 @pytest.mark.parametrize("batched", [False, True])
 def test_prefer_confident_keeps_unsure_defaults_from_winning_the_greedy_search(batched):
     state = np.array([0.5, 0.5])
-
-    def greedy(hedger):
-        if batched:
-            found = hedger.greedy_many(state[None])
-            return found.actions[0], found.values[0]
-        found = hedger.greedy(state)
-        return found.action, found.value
+    greedy = functools.partial(greedy_at, state=state, batched=batched)
 
     plain_action, plain_value = greedy(known_lower_half(False))
     assert plain_value == 0.0 and plain_action[0] > 0.5  # the unknown default wins
@@ -481,13 +485,7 @@ def five_points(**switches) -> Hedger:
 @pytest.mark.parametrize("batched", [False, True])
 def test_lwa_ranks_the_actions_where_no_value_is_confident(batched):
     state = np.array([0.5, 0.5])
-
-    def greedy(hedger):
-        if batched:
-            found = hedger.greedy_many(state[None])
-            return found.actions[0], found.values[0]
-        found = hedger.greedy(state)
-        return found.action, found.value
+    greedy = functools.partial(greedy_at, state=state, batched=batched)
 
     plain_action, plain_value = greedy(five_points(prefer_confident=True))
     assert plain_action[0] == 0.0 and plain_value == 0.0  # the first of equal defaults
