@@ -14,7 +14,7 @@ import json
 import math
 import numbers
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from enum import IntEnum
 from pathlib import Path
 from typing import NamedTuple
@@ -309,9 +309,11 @@ class Hedger:
         fixed[has] = [self.leaf_bandwidth.get(int(leaf), self.params.bandwidth) for leaf in leaves]
         return fixed
 
-    def _predict_one(self, query: FloatArray) -> tuple[Prediction, Neighbourhood]:
+    def _predict_one(
+        self, query: FloatArray, use_lwa: bool | None = None
+    ) -> tuple[Prediction, Neighbourhood]:
         """_predict_scaled for a single query (d,)."""
-        one = self._answer_one(query)
+        one = self._answer_one(query, use_lwa)
         prediction = Prediction(
             np.array([one.value]), np.array([one.source]), np.array([one.reason])
         )
@@ -327,10 +329,12 @@ class Hedger:
         """The value at one scaled query (d,): what the greedy search's Brent stage asks."""
         return self._answer_one(query).value
 
-    def _answer_one(self, query: FloatArray) -> OneAnswer:
+    def _answer_one(self, query: FloatArray, use_lwa: bool | None = None) -> OneAnswer:
         """Algorithm 7 for one query in Python floats, where numpy's per-call cost would
-        dominate."""
+        dominate. use_lwa overrides the parameter of that name (None: as set)."""
         p = self.params
+        if use_lwa is None:
+            use_lwa = p.use_lwa
         found = self._search.query(self.tree, query[np.newaxis], p.k)
         indices, distances = found.indices[0], found.distances[0]
         bandwidth = self._bandwidth_of(int(indices[0]))
@@ -356,7 +360,7 @@ class Hedger:
                 reason = Reason.OUT_OF_BOUNDS
             else:
                 value, source, reason = fitted, Source.LWR, Reason.CONFIDENT
-        if source != Source.LWR and p.use_lwa and mask[0]:
+        if source != Source.LWR and use_lwa and mask[0]:
             used = weights[mask]
             value = float(used @ self.values[indices[mask]] / used.sum())
             source = Source.LWA
@@ -371,10 +375,15 @@ class Hedger:
         leaf = int(self.tree.leaf_of_point[nearest])
         return self.leaf_bandwidth.get(leaf, self.params.bandwidth)
 
-    def _predict_scaled(self, queries: FloatArray) -> tuple[Prediction, Neighbourhood]:
+    def _predict_scaled(
+        self, queries: FloatArray, use_lwa: bool | None = None
+    ) -> tuple[Prediction, Neighbourhood]:
+        """Algorithm 7 at scaled queries; use_lwa overrides the parameter (None: as set)."""
         m, p = len(queries), self.params
+        if use_lwa is None:
+            use_lwa = p.use_lwa
         if m == 1 and len(self.tree) > 0:
-            return self._predict_one(queries[0])
+            return self._predict_one(queries[0], use_lwa)
         values = np.full(m, p.default_q)
         # Plain ints: np.full reads an IntEnum several times more slowly.
         source = np.full(m, int(Source.DEFAULT), dtype=np.int64)
@@ -395,7 +404,7 @@ class Hedger:
         )
         source[confident] = Source.LWR
         unsure = ~confident & near.mask.any(axis=1)
-        if p.use_lwa and unsure.any():
+        if use_lwa and unsure.any():
             values[unsure] = lwa_predict(
                 neighbour_y[unsure], near.weights[unsure], near.mask[unsure]
             )
@@ -459,12 +468,7 @@ class Hedger:
 
     def _lwa_ranked_action(self, state: FloatArray) -> FloatArray:
         """The greedy action at one state with LWA answering the unsure values."""
-        params = self.params
-        self.params = replace(params, use_lwa=True)
-        try:
-            return self._greedy_searching(state, self._search_objective()).action
-        finally:
-            self.params = params
+        return self._greedy_searching(state, self._search_objective(use_lwa=True)).action
 
     def _greedy_searching(self, state: FloatArray, objective: SearchObjective) -> GreedyAction:
         """Algorithm 9 at one state over the search objective's values (not restored)."""
@@ -495,7 +499,9 @@ class Hedger:
             self.params.search,
             one_state=lambda i: self._greedy_searching(states[i], objective),
         )
-        unknown = [i for i, v in enumerate(found.values) if self._knows_nothing(v, objective)]
+        unknown = []
+        if self.params.lwa_ranks_unknown:
+            unknown = [i for i, v in enumerate(found.values) if self._knows_nothing(v, objective)]
         if unknown:
             actions = found.actions.copy()
             for i in unknown:
@@ -507,9 +513,10 @@ class Hedger:
         """Values at scaled queries; the searches only propose finite in-bound actions."""
         return self._predict_scaled(scaled_queries)[0].values
 
-    def _search_objective(self) -> SearchObjective:
+    def _search_objective(self, use_lwa: bool | None = None) -> SearchObjective:
         """What the greedy search maximises: the values themselves, or with
-        prefer_confident every unsure value lowered below every confident one."""
+        prefer_confident every unsure value lowered below every confident one. use_lwa
+        overrides the parameter of that name (None: as set)."""
         if not self.params.prefer_confident:
             return SearchObjective(self._answer, self._value_one)
         q_min, q_max = self.q_bounds()
@@ -519,11 +526,11 @@ class Hedger:
         offset = (q_max - q_min) + 1.0 + max(0.0, self.highest_value - q_max)
 
         def batched(scaled_queries: FloatArray) -> FloatArray:
-            found = self._predict_scaled(scaled_queries)[0]
+            found = self._predict_scaled(scaled_queries, use_lwa)[0]
             return np.where(found.source == Source.LWR, found.values, found.values - offset)
 
         def single(query: FloatArray) -> float:
-            one = self._answer_one(query)
+            one = self._answer_one(query, use_lwa)
             return one.value if one.source == Source.LWR else one.value - offset
 
         return SearchObjective(batched, single, q_min, offset)

@@ -101,17 +101,30 @@ def _indexed_starts(count: int) -> Callable[[gym.Env], list[dict[str, Any]]]:
     return lambda _: [{"evaluation": i} for i in range(count)]
 
 
-_HOMING_LEARNER = ROBOT_LEARNERS["hedger-default-k30-h5"]
-HOMING_DEFAULTS = {key: _HOMING_LEARNER[key] for key in ("k", "use_lwa", "prefer_confident")}
+_HOMING_LEARNER = ROBOT_LEARNERS["hedger-default-k30-h5-ranked"]
+HOMING_DEFAULTS = {
+    key: _HOMING_LEARNER[key] for key in ("k", "use_lwa", "prefer_confident", "lwa_ranks_unknown")
+}
 """Homing's learner (7.4.1): the constant default where HEDGER is unsure, confident values
-first and k = 30 (`jaql bench obstacles --obstacles 0 --learner hedger-default-k30-h5`: 10 of
-10 after 5 demonstrations and 5 phase-two runs on seeds 0-9, against 3.7 and 6.6 with LWA).
-It does worse with obstacles, which keep LWA."""
+first, k = 30, and where no action is known LWA ranks them (`jaql bench obstacles --obstacles
+0 --learner hedger-default-k30-h5-ranked`: 10 of 10 after 5 demonstrations and after 5
+phase-two runs on seeds 0-19). It does worse with obstacles, which keep LWA."""
 OBSTACLE_HEADING_WEIGHT = _HOMING_LEARNER[HEADING_WEIGHT]
 """The obstacle world's headings count 5 times in HEDGER's distances (4.5.2), with or without
 obstacles, so a query's neighbours face the goal and the obstacles as it does (README, "Line-car
-and the robot tasks"): `hedger-default-k30-h5` for homing, `hedger-confident-h5` with
+and the robot tasks"): `hedger-default-k30-h5-ranked` for homing, `hedger-confident-h5` with
 obstacles."""
+
+
+def _homing_defaults(p: dict[str, Any]) -> dict[str, Any]:
+    """HOMING_DEFAULTS where there is no obstacle; a person who turned prefer_confident off
+    also loses lwa_ranks_unknown, which needs it."""
+    if p["n_obstacles"] != 0:
+        return {}
+    if p["prefer_confident"] is False:
+        return {**HOMING_DEFAULTS, "lwa_ranks_unknown": False}
+    return HOMING_DEFAULTS
+
 
 CORRIDOR_SIZE = [
     _param("corridor_length", "float", 10.0, 3.0, 20.0, "corridor length [m]"),
@@ -246,7 +259,7 @@ WORLDS: dict[str, WorldSpec] = {
         },
         evaluation=_indexed_starts(10),
         demonstration_start=lambda _: None,
-        task_defaults=lambda p: HOMING_DEFAULTS if p["n_obstacles"] == 0 else {},
+        task_defaults=_homing_defaults,
     ),
 }
 
@@ -270,6 +283,14 @@ SWITCHES = [
     _param(
         "prefer_confident", "bool", False, None, None, "greedy search ranks confident values first"
     ),
+    _param(
+        "lwa_ranks_unknown",
+        "bool",
+        False,
+        None,
+        None,
+        "where no action is known, LWA ranks them (needs prefer_confident)",
+    ),
 ]
 
 LEARNERS: dict[str, LearnerInfo] = {
@@ -291,6 +312,7 @@ STUDIO_DEFAULTS = {
     "smoothing": True,
     "auto_bandwidth": True,
     "prefer_confident": False,
+    "lwa_ranks_unknown": False,
     "reverse_cache": True,
     "fallback": True,
     "n_obstacles": 1,
@@ -303,7 +325,7 @@ STUDIO_DEFAULTS = {
 }
 
 
-ADDED_PARAMETERS = {"prefer_confident": False}
+ADDED_PARAMETERS = {"prefer_confident": False, "lwa_ranks_unknown": False}
 """Parameters newer than some saved sessions, with the value those sessions ran with."""
 
 
@@ -376,6 +398,16 @@ def resolve_parameters(world: str, learner: str, given: Parameters | None) -> Pa
     return Parameters(**merged)
 
 
+def combination_problem(p: Parameters) -> str | None:
+    """Why resolved parameters cannot run together, naming the fix; None if they can."""
+    if p.lwa_ranks_unknown and not p.prefer_confident:
+        return (
+            "lwa_ranks_unknown needs prefer_confident (it tells unsure values apart by their "
+            "rank): turn prefer_confident on, or lwa_ranks_unknown off"
+        )
+    return None
+
+
 def build_value_function(
     world: str,
     learner: str,
@@ -404,6 +436,7 @@ def build_value_function(
             smoothing=p.smoothing,
             auto_bandwidth=p.auto_bandwidth,
             prefer_confident=p.prefer_confident,
+            lwa_ranks_unknown=p.lwa_ranks_unknown,
             **extra,
         )
         return Hedger(*bounds, params)

@@ -63,6 +63,7 @@ class Parameters(Strict):
     smoothing: bool | None = None
     auto_bandwidth: bool | None = None
     prefer_confident: bool | None = None
+    lwa_ranks_unknown: bool | None = None
     reverse_cache: bool | None = None
     fallback: bool | None = None
     n_obstacles: Annotated[int, Field(ge=0, le=2)] | None = None

@@ -29,6 +29,7 @@ from server.catalog import (
     WORLDS,
     WorldSpec,
     build_value_function,
+    combination_problem,
     hedger_settings,
     learner_bytes,
     learner_from_bytes,
@@ -74,6 +75,7 @@ LEARNER_SETTINGS = (
     "smoothing",
     "auto_bandwidth",
     "prefer_confident",
+    "lwa_ranks_unknown",
     "reverse_cache",
     "corridor_length",
     "corridor_width",
@@ -771,6 +773,8 @@ class Session:
                 raise SessionError("the seed is fixed when a session is created")
             updated = self.parameters.model_copy(update=changes)
             Parameters.model_validate(updated.model_dump())
+            if problem := combination_problem(updated):
+                raise SessionError(problem)
             rebuild = any(
                 getattr(updated, k) != getattr(self.parameters, k) for k in LEARNER_SETTINGS
             )

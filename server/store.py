@@ -17,7 +17,7 @@ import viser
 import server.catalog as catalog
 from server.logs import Bundle, BundleError, SessionLog, read_bundle, read_log, write_bundle
 from server.schemas import Parameters
-from server.sessions import LOG_NAME, Session, new_id
+from server.sessions import LOG_NAME, Session, SessionError, new_id
 
 log = logging.getLogger("jaql.store")
 FORMAT = "jaql-session"
@@ -68,6 +68,8 @@ class SessionStore:
         self, world: str, learner: str, given: Parameters | None, name: str | None
     ) -> Session:
         parameters = catalog.resolve_parameters(world, learner, given)
+        if problem := catalog.combination_problem(parameters):
+            raise SessionError(problem)
         return self._keep(Session.create(self.root, world, learner, parameters, name))
 
     def get(self, session_id: str) -> Session:
@@ -156,9 +158,11 @@ def _checked_header(bundle: Bundle) -> dict[str, Any]:
     if header["world"] not in catalog.WORLDS or header["learner"] not in catalog.LEARNERS:
         raise BundleError(f"unknown world {header['world']!r} or learner {header['learner']!r}")
     try:
-        catalog.saved_parameters(header["parameters"])
+        parameters = catalog.saved_parameters(header["parameters"])
     except (TypeError, ValueError) as error:
         raise BundleError(f"the log's parameters are not valid: {error}") from error
+    if problem := catalog.combination_problem(parameters):
+        raise BundleError(f"the log's parameters are not valid: {problem}")
     if "hedger" in header:
         try:
             catalog.check_hedger_settings(header["hedger"])

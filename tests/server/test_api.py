@@ -8,6 +8,7 @@ import json
 import threading
 import time
 import zipfile
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -44,6 +45,7 @@ def test_catalogue_lists_every_world_and_learner(client):
         "smoothing",
         "auto_bandwidth",
         "prefer_confident",
+        "lwa_ranks_unknown",
         "reverse_cache",
         "fallback",
     }
@@ -62,20 +64,21 @@ def test_sessions_take_the_protocol_defaults_and_the_persons_choices(new_session
 
 
 def test_homing_takes_its_own_learner_unless_the_person_chose(client, new_session):
-    # No obstacle is homing (7.4.1), whose bench learner is hedger-default-k30-h5; with
-    # obstacles the world keeps LWA and k = 10 (hedger-confident-h5), and a person's choice
-    # always wins. Every heading's distance counts 5 times, with or without obstacles.
+    # No obstacle is homing (7.4.1), whose bench learner is hedger-default-k30-h5-ranked;
+    # with obstacles the world keeps LWA and k = 10 (hedger-confident-h5), and a person's
+    # choice always wins. Every heading's distance counts 5 times, with or without obstacles.
     homing = new_session("obstacles", n_obstacles=0)
     assert (homing["parameters"]["k"], homing["parameters"]["use_lwa"]) == (30, False)
-    assert homing["parameters"]["prefer_confident"]
+    assert homing["parameters"]["prefer_confident"] and homing["parameters"]["lwa_ranks_unknown"]
     session = store_of(client).get(homing["id"])
     params = session.value_function.params
     assert (params.k, params.use_lwa, params.prefer_confident) == (30, False, True)
+    assert params.lwa_ranks_unknown
     # (goal distance, goal heading, turn rate): the heading's distance counts 5 times
     assert params.input_weights == (1.0, 5.0, 1.0)
     assert session.hedger["heading_weight"] == 5.0  # recorded, so a replay rebuilds it
     one = new_session("obstacles", n_obstacles=1)["parameters"]
-    assert (one["k"], one["use_lwa"]) == (10, True)
+    assert (one["k"], one["use_lwa"], one["lwa_ranks_unknown"]) == (10, True, False)
     one_params = store_of(client).get(new_session("obstacles", n_obstacles=1)["id"])
     # (goal distance, goal heading, obstacle distance, obstacle heading, turn rate)
     assert one_params.value_function.params.input_weights == (1.0, 5.0, 1.0, 5.0, 1.0)
@@ -83,6 +86,31 @@ def test_homing_takes_its_own_learner_unless_the_person_chose(client, new_sessio
     assert corridor.value_function.params.input_weights is None  # the bearing: weight 1
     chosen = new_session("obstacles", n_obstacles=0, k=12, use_lwa=True)["parameters"]
     assert (chosen["k"], chosen["use_lwa"]) == (12, True)
+    # lwa_ranks_unknown needs prefer_confident: turning the one off turns the other off too
+    plain = new_session("obstacles", n_obstacles=0, prefer_confident=False)["parameters"]
+    assert (plain["prefer_confident"], plain["lwa_ranks_unknown"]) == (False, False)
+
+
+def test_lwa_ranks_unknown_without_prefer_confident_is_refused_naming_the_fix(client, new_session):
+    body = {
+        "world": "obstacles",
+        "parameters": {"n_obstacles": 0, "prefer_confident": False, "lwa_ranks_unknown": True},
+    }
+    answer = client.post("/api/sessions", json=body)
+    assert answer.status_code == 422
+    assert "turn prefer_confident on, or lwa_ranks_unknown off" in answer.json()["detail"]
+    homing = new_session("obstacles", n_obstacles=0)
+    before = client.get(f"/api/sessions/{homing['id']}").json()["parameters"]
+    url = f"/api/sessions/{homing['id']}/parameters"
+    refused = client.put(url, json={"parameters": {"prefer_confident": False}})
+    assert refused.status_code == 422 and "lwa_ranks_unknown" in refused.json()["detail"]
+    assert client.get(f"/api/sessions/{homing['id']}").json()["parameters"] == before
+    both = client.put(
+        url, json={"parameters": {"prefer_confident": False, "lwa_ranks_unknown": False}}
+    )
+    assert both.status_code == 200, both.text
+    params = store_of(client).get(homing["id"]).value_function.params
+    assert (params.prefer_confident, params.lwa_ranks_unknown) == (False, False)
 
 
 @pytest.mark.parametrize(
@@ -559,6 +587,7 @@ def test_a_homing_session_rebuilt_from_its_log_keeps_the_heading_weight(tmp_path
         body = {"world": "obstacles", "parameters": {"n_obstacles": 0}}
         sid = first.post("/api/sessions", json=body).json()["id"]
         assert store_of(first).get(sid).value_function.params.input_weights == (1.0, 5.0, 1.0)
+        assert store_of(first).get(sid).value_function.params.lwa_ranks_unknown
     directory = tmp_path / "sessions" / sid
     for saved in [*directory.glob("learner-*.npz"), directory / STATE_META]:
         saved.unlink(missing_ok=True)  # so the learner is rebuilt from the log, not loaded
@@ -568,11 +597,14 @@ def test_a_homing_session_rebuilt_from_its_log_keeps_the_heading_weight(tmp_path
     lines = log_path.read_text().splitlines()
     header = json.loads(lines[0])
     del header["hedger"]  # as a session saved before headers recorded HEDGER's settings
+    del header["parameters"]["lwa_ranks_unknown"]  # ... and before that switch existed
     log_path.write_text("\n".join([json.dumps(header), *lines[1:]]) + "\n")
     for saved in [*directory.glob("learner-*.npz"), directory / STATE_META]:
         saved.unlink(missing_ok=True)
     with make_client(tmp_path) as third:  # it ran with equal weights, and keeps them
-        assert store_of(third).get(sid).value_function.params.input_weights is None
+        restored = store_of(third).get(sid).value_function.params
+        assert restored.input_weights is None
+        assert restored.lwa_ranks_unknown is False  # and it took the first of equal defaults
 
 
 # ---- download and import ----------------------------------------------------------------
@@ -633,11 +665,27 @@ def test_hostile_imports_are_refused_and_leave_nothing(client, tmp_path):
     ],
 )
 def test_an_import_with_bad_hedger_settings_is_refused_and_leaves_nothing(client, trained, hedger):
-    data = client.get(f"/api/sessions/{trained}/log").content
+    answer = import_with_header(client, trained, lambda header: {**header, "hedger": hedger})
+    assert answer.status_code == 422 and "HEDGER settings" in answer.json()["detail"]
+
+
+def test_an_import_whose_parameters_cannot_run_together_is_refused(client, trained):
+    def clash(header: dict) -> dict:
+        parameters = {**header["parameters"], "prefer_confident": False, "lwa_ranks_unknown": True}
+        return {**header, "parameters": parameters}
+
+    answer = import_with_header(client, trained, clash)
+    assert answer.status_code == 422 and "lwa_ranks_unknown" in answer.json()["detail"]
+
+
+def import_with_header(client, sid: str, change: Callable[[dict], dict]):
+    """Import sid's download with its log header changed; checks that a refusal leaves no
+    session directory behind."""
+    data = client.get(f"/api/sessions/{sid}/log").content
     with zipfile.ZipFile(io.BytesIO(data)) as archive:
         members = {name: archive.read(name) for name in archive.namelist()}
     lines = members["log.jsonl"].decode().splitlines()
-    header = {**json.loads(lines[0]), "hedger": hedger}
+    header = change(json.loads(lines[0]))
     members["log.jsonl"] = ("\n".join([json.dumps(header), *lines[1:]]) + "\n").encode()
     buffer = io.BytesIO()
     with zipfile.ZipFile(buffer, "w") as archive:
@@ -649,8 +697,9 @@ def test_an_import_with_bad_hedger_settings_is_refused_and_leaves_nothing(client
         content=buffer.getvalue(),
         headers={"content-type": "application/zip"},
     )
-    assert answer.status_code == 422 and "HEDGER settings" in answer.json()["detail"]
-    assert set(store_of(client).root.iterdir()) == before
+    if answer.status_code != 201:
+        assert set(store_of(client).root.iterdir()) == before
+    return answer
 
 
 def test_oversized_bodies_get_413(tmp_path):

@@ -23,6 +23,7 @@ export const FIELDS = [
   { name: "smoothing", label: "region smoothing", kind: "bool" },
   { name: "auto_bandwidth", label: "auto bandwidth", kind: "bool" },
   { name: "prefer_confident", label: "confident values first", kind: "bool" },
+  { name: "lwa_ranks_unknown", label: "LWA ranks unknown actions", kind: "bool" },
   { name: "reverse_cache", label: "reverse cache", kind: "bool" },
   { name: "fallback", label: "supplied-policy fallback", kind: "bool" },
   { name: "human_rewards_only", label: "human rewards only", kind: "bool" },
