@@ -117,7 +117,8 @@ class HedgerParams:
             ),
             (
                 self.prefer_confident or not self.lwa_ranks_unknown,
-                "lwa_ranks_unknown needs prefer_confident=True (it tells unsure values apart)",
+                "lwa_ranks_unknown needs prefer_confident (it tells unsure values apart by "
+                "their rank): turn prefer_confident on, or lwa_ranks_unknown off",
             ),
         ]
         for ok, message in checks:
@@ -499,9 +500,7 @@ class Hedger:
             self.params.search,
             one_state=lambda i: self._greedy_searching(states[i], objective),
         )
-        unknown = []
-        if self.params.lwa_ranks_unknown:
-            unknown = [i for i, v in enumerate(found.values) if self._knows_nothing(v, objective)]
+        unknown = [i for i, v in enumerate(found.values) if self._knows_nothing(v, objective)]
         if unknown:
             actions = found.actions.copy()
             for i in unknown:

@@ -399,12 +399,12 @@ def resolve_parameters(world: str, learner: str, given: Parameters | None) -> Pa
 
 
 def combination_problem(p: Parameters) -> str | None:
-    """Why resolved parameters cannot run together, naming the fix; None if they can."""
-    if p.lwa_ranks_unknown and not p.prefer_confident:
-        return (
-            "lwa_ranks_unknown needs prefer_confident (it tells unsure values apart by their "
-            "rank): turn prefer_confident on, or lwa_ranks_unknown off"
-        )
+    """Why resolved parameters cannot run together, naming the fix; None if they can. The
+    rule is HedgerParams's own, asked of the switches alone."""
+    try:
+        HedgerParams(prefer_confident=p.prefer_confident, lwa_ranks_unknown=p.lwa_ranks_unknown)
+    except ValueError as error:
+        return str(error)
     return None
 
 
