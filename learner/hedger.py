@@ -57,6 +57,22 @@ class Reason(IntEnum):
     OUT_OF_BOUNDS = 3  # LWR's value is outside [Q_min, Q_max]
 
 
+def check_input_weights(weights: tuple[float, ...] | None, inputs: int | None = None) -> None:
+    """4.5.2's per-input distance weights: None, or one finite weight > 0 per input (state
+    then action); the error names the value and the fix."""
+    if weights is None:
+        return
+    if not all(isinstance(w, numbers.Real) and math.isfinite(w) and w > 0 for w in weights):
+        raise ValueError(
+            f"input_weights must be finite numbers > 0, got {weights}; pass None for all 1"
+        )
+    if inputs is not None and len(weights) != inputs:
+        raise ValueError(
+            f"input_weights has {len(weights)} entries for {inputs} inputs (state then action); "
+            "give one per input"
+        )
+
+
 @dataclass(frozen=True)
 class HedgerParams:
     """HEDGER's settings; every switch exists for the ablations of chapter 6."""
@@ -124,13 +140,7 @@ class HedgerParams:
         for ok, message in checks:
             if not ok:
                 raise ValueError(message)
-        if self.input_weights is not None and not all(
-            isinstance(w, numbers.Real) and math.isfinite(w) and w > 0 for w in self.input_weights
-        ):
-            raise ValueError(
-                f"input_weights must be finite numbers > 0, got {self.input_weights}; "
-                "pass None for all 1"
-            )
+        check_input_weights(self.input_weights)
         if self.reward_bounds is not None and not self.reward_bounds[0] <= self.reward_bounds[1]:
             raise ValueError(f"reward_bounds must be (r_min, r_max), got {self.reward_bounds}")
 
@@ -209,11 +219,7 @@ class Hedger:
         self.span = np.concatenate([self.state_high, self.action_high]) - self.low
         self.span[self.span == 0] = 1.0  # a fixed dimension adds no distance
         if self.params.input_weights is not None:  # 4.5.2's per-dimension weights w_i
-            if len(self.params.input_weights) != len(self.span):
-                raise ValueError(
-                    f"input_weights has {len(self.params.input_weights)} entries for "
-                    f"{len(self.span)} inputs (state then action); give one per input"
-                )
+            check_input_weights(self.params.input_weights, len(self.span))
             self.span = self.span / np.asarray(self.params.input_weights, dtype=float)
         self.dims = len(self.low)
         if self.params.k < self.dims + 2:

@@ -47,6 +47,7 @@ def test_mountain_car_hedger_table_is_the_json(runs: int) -> None:
         ("mountain-car-cmac", 1000),
         ("mountain-car-cmac", 3000),
         ("mountain-car-lwa-500", 500),
+        ("mountain-car-lwa-weighted-500", 500),
     ],
 )
 def test_baseline_rows_are_the_json(name: str, runs: int) -> None:

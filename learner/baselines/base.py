@@ -27,7 +27,7 @@ from learner.action_search import (
     greedy_at_scaled_state,
     greedy_at_scaled_states,
 )
-from learner.hedger import Prediction, Update, _bounds, _rows
+from learner.hedger import Prediction, Update, _bounds, _rows, check_input_weights
 from learner.types import FloatArray
 
 
@@ -62,6 +62,7 @@ class Baseline(ABC):
         self.span[self.span == 0] = 1.0  # a fixed dimension scales to 0 everywhere
         self.dims = len(self.low)
         self.ds = len(self.state_low)
+        self.scaled_high = np.ones(self.dims)  # an input at its upper bound scales to this
         self.reward_range: tuple[float, float] | None = None
         self.stored = 0  # updates and add_point calls so far: what __len__ reports
         self.predictions = 0
@@ -86,19 +87,28 @@ class Baseline(ABC):
         self.reward_range = (min(low, reward), max(high, reward))
 
     # ---- inputs -------------------------------------------------------------------------
+    def weigh_inputs(self, weights: tuple[float, ...]) -> None:
+        """Stretch each scaled input by its weight (4.5.2), so that distances count it that
+        much more, as HEDGER's input_weights do: an input then scales to [0, weight]."""
+        check_input_weights(weights, self.dims)
+        self.scaled_high = np.asarray(weights, dtype=float)
+        self.span = self.span / self.scaled_high
+
     def scale(self, states: FloatArray, actions: FloatArray) -> FloatArray:
-        """(state, action) rows scaled to [0, 1] per dimension, shape (m, dims); inputs
-        outside the declared bounds are clipped onto them."""
+        """(state, action) rows scaled to [0, 1] per dimension (times its weight, if
+        weighed), shape (m, dims); inputs outside the declared bounds are clipped onto them."""
         states = _rows(states, self.ds, "states")
         actions = _rows(actions, len(self.action_low), "actions")
         if len(states) != len(actions):
             raise ValueError(f"{len(states)} states but {len(actions)} actions; pass one each")
-        return np.clip((np.hstack([states, actions]) - self.low) / self.span, 0.0, 1.0)
+        return np.clip((np.hstack([states, actions]) - self.low) / self.span, 0.0, self.scaled_high)
 
     def _scaled_states(self, states: FloatArray) -> FloatArray:
         """States scaled like the first ds columns of scale, shape (m, ds)."""
         states = _rows(states, self.ds, "states")
-        return np.clip((states - self.state_low) / self.span[: self.ds], 0.0, 1.0)
+        return np.clip(
+            (states - self.state_low) / self.span[: self.ds], 0.0, self.scaled_high[: self.ds]
+        )
 
     # ---- prediction ---------------------------------------------------------------------
     def predict(self, states: FloatArray, actions: FloatArray) -> Prediction:
@@ -237,6 +247,8 @@ def _params_from(cls: type[Baseline], saved: dict[str, Any]) -> Any:
     params_type = cls.params_type
     values = {}
     for f in fields(params_type):
+        if f.name not in saved:  # a field added since the file was written: its default
+            continue
         value = saved[f.name]
         if f.name == "search":
             value = SearchParams(**value)

@@ -1,7 +1,8 @@
 """Locally weighted averaging, Gordon's averager (Smart 2002, sections 4.3 and 7.1, fig. 7.3).
 
 HEDGER without its local linear models: the same store (every backup a new point in the
-kd-tree over inputs scaled to [0, 1]), the same Gaussian kernel exp(-(d / h)^2) and kappa
+kd-tree over inputs scaled to [0, 1], each stretched by its distance weight if given, as
+HEDGER's input_weights), the same Gaussian kernel exp(-(d / h)^2) and kappa
 radius h sqrt(-ln kappa) (SEED-NOTES), the same backup and region smoothing (algorithm 8), but
 the prediction is always the kernel-weighted average of the k nearest stored values inside
 the radius, which is what makes it a safe averager. It is written out rather than as a
@@ -21,7 +22,7 @@ import numpy as np
 
 from learner.action_search import GreedyAction, SearchParams
 from learner.baselines.base import Baseline, check_learning_params
-from learner.hedger import Prediction, Reason, Source
+from learner.hedger import Prediction, Reason, Source, check_input_weights
 from learner.kdtree import KDTree
 from learner.neighbour_pool import PooledSearch
 from learner.types import BoolArray, FloatArray, IntArray
@@ -39,6 +40,8 @@ class LwaParams:
     gamma: float = 0.99  # discount factor (7.1: 0.99)
     default_q: float = 0.0  # the value where no stored point is inside the radius
     smoothing: bool = True  # region smoothing of the neighbours (algorithm 8 lines 7-8)
+    input_weights: tuple[float, ...] | None = None  # distance weight per input after scaling
+    # to [0, 1] (4.5.2), as HedgerParams'; None: all 1
     search: SearchParams = field(default_factory=SearchParams)  # greedy search (4.8)
 
     def __post_init__(self) -> None:
@@ -51,6 +54,7 @@ class LwaParams:
         if not isinstance(self.bag_size, int) or self.bag_size < 2:
             raise ValueError(f"bag_size must be an integer >= 2, got {self.bag_size!r}")
         check_learning_params(self.alpha, self.gamma, self.default_q)
+        check_input_weights(self.input_weights)
 
     @property
     def radius(self) -> float:
@@ -80,6 +84,8 @@ class LocallyWeightedAverage(Baseline):
         params: LwaParams | None = None,
     ) -> None:
         super().__init__(state_low, state_high, action_low, action_high, params or LwaParams())
+        if self.params.input_weights is not None:
+            self.weigh_inputs(self.params.input_weights)
         self.tree = KDTree(self.dims, self.params.bag_size)
         self.values = np.zeros(1024)  # values[i] belongs to the tree's point i
         self._search = PooledSearch()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import pickle
 import time
 from collections.abc import Callable
@@ -84,12 +85,21 @@ class ActionPenalty(gym.Wrapper):
         return observation, reward, terminated, truncated, info
 
 
+HEDGER_WEIGHTS = (1.0, 2.0, 3.0)  # 4.5.2's distance weights on (x, v, a): the velocity twice,
+# the action three times (README, "Mountain-car with JAQL")
+
 BASELINES: dict[str, tuple[Callable[..., ValueFunction], Callable[..., Any]]] = {
     # name: (approximator, its parameters); both take the protocol's alpha and gamma
     "tabular": (TabularQ, TabularParams),  # 100 buckets per variable (7.1 footnote)
     "cmac": (Cmac, CmacParams),  # figure 7.1
     "cmac-penalty": (Cmac, CmacParams),  # figure 7.2: trained on ActionPenalty rewards
     "lwa": (LocallyWeightedAverage, LwaParams),  # figure 7.3
+    # The averager with HEDGER's neighbourhood (the "hedger" learner's k = 30 and distance
+    # weights), so that the comparison is only the approximator (README, table 7.2)
+    "lwa-weighted": (
+        LocallyWeightedAverage,
+        functools.partial(LwaParams, k=30, input_weights=HEDGER_WEIGHTS),
+    ),
 }
 
 TRAINING_REWARDS: dict[str, Callable[[gym.Env], gym.Env]] = {"cmac-penalty": ActionPenalty}
@@ -256,7 +266,7 @@ LEARNERS: dict[str, dict[str, Any]] = {
     # 70 % at run 100; weighted 2, seeds 100-101 x 300 runs: 91.5-95.0 % from run 60 on.
     # Greedy runs that fail sit in the valley pushing against the slope: narrower
     # neighbourhoods along v keep the cars moving left apart from those moving right.
-    "hedger": {"input_weights": (1.0, 2.0, 3.0), "k": 30, "prefer_confident": True},
+    "hedger": {"input_weights": HEDGER_WEIGHTS, "k": 30, "prefer_confident": True},
     # An earlier stop's ablation (jaql bench ablation, 20 runs, then k = 15) found automatic
     # bandwidth worse; rerun on the learner above it finds no difference. This variant keeps
     # that stop's HEDGER (k = 15, the action weighted 3) with the fixed bandwidth (0.15 in

@@ -171,6 +171,33 @@ def test_lwa_prediction_is_the_hand_computed_weighted_average():
     assert alone.values.tolist() == [0.0] and alone.source.tolist() == [Source.DEFAULT]
 
 
+def test_lwa_input_weights_stretch_distances_as_a_brute_force_search_does():
+    """4.5.2's weights: the k nearest by weighted distance, averaged with weighted kernels."""
+    weights = np.array([1.0, 2.0, 4.0])
+    params = LwaParams(k=5, bandwidth=0.3, input_weights=tuple(weights))
+    lwa = LocallyWeightedAverage(*WIDE, params)
+    low, high = np.array([-1.0, 10.0, -2.0]), np.array([3.0, 20.0, 2.0])
+    rng = np.random.default_rng(11)
+    raw = rng.uniform(low, high, size=(300, 3))
+    values = rng.normal(size=300)
+    for point, value in zip(raw, values, strict=True):
+        lwa.add_point(point[:2], point[2:], value)
+    radius = 0.3 * np.sqrt(-np.log(params.kappa))
+    for query in rng.uniform(low, high, size=(20, 3)):
+        gaps = (raw - query) / (high - low) * weights
+        distances = np.linalg.norm(gaps, axis=1)
+        nearest = np.argsort(distances)[:5]
+        inside = nearest[distances[nearest] <= radius]
+        kernel = np.exp(-((distances[inside] / 0.3) ** 2))
+        expected = kernel @ values[inside] / kernel.sum() if len(inside) else 0.0
+        found = lwa.predict(query[None, :2], query[None, 2:])
+        assert found.values[0] == pytest.approx(expected)
+    with pytest.raises(ValueError, match="input_weights has 2 entries for 3 inputs"):
+        LocallyWeightedAverage(*WIDE, LwaParams(input_weights=(1.0, 2.0)))
+    with pytest.raises(ValueError, match="input_weights must be finite numbers > 0"):
+        LwaParams(input_weights=(1.0, 0.0, 1.0))
+
+
 def test_lwa_update_stores_the_backup_and_smooths_the_neighbour():
     lwa = LocallyWeightedAverage(*UNIT_1D, LwaParams(bandwidth=0.2, alpha=0.5))
     lwa.add_point([0.5], [0.5], 2.0)
@@ -220,7 +247,14 @@ def test_greedy_finds_the_upper_action_bound(model):
         assert model.predict(state[None, :], action[None, :]).values[0] == pytest.approx(value)
 
 
-@pytest.mark.parametrize("model", all_baselines(), ids=lambda m: type(m).__name__)
+WEIGHTED_LWA = LocallyWeightedAverage(*WIDE, LwaParams(input_weights=(1.0, 2.0, 3.0)))
+
+
+@pytest.mark.parametrize(
+    "model",
+    [*all_baselines(), WEIGHTED_LWA],
+    ids=[*(type(m).__name__ for m in all_baselines()), "weighted LWA"],
+)
 def test_save_and_load_round_trip(model, tmp_path):
     random_training(model, np.random.default_rng(5))
     path = tmp_path / "model.npz"
@@ -382,3 +416,15 @@ def test_evaluation_workers_need_the_seeds_in_this_process():
     args = parser.parse_args(["--workers", "2", "--evaluation-workers", "1"])
     with pytest.raises(ValueError, match="--evaluation-workers 1 with --workers 2"):
         mountain_car.run(args)
+
+
+def test_weighted_lwa_baseline_shares_the_hedger_learners_neighbourhood():
+    protocol = MountainCarProtocol()
+    lwa = make_value_function("lwa-weighted", MountainCarEnv(), protocol)
+    hedger = make_value_function("hedger", MountainCarEnv(), protocol)
+    assert isinstance(lwa, LocallyWeightedAverage)
+    assert (lwa.params.k, lwa.params.input_weights) == (
+        hedger.params.k,
+        hedger.params.input_weights,
+    )
+    np.testing.assert_allclose(lwa.span, hedger.span)  # the same stretched inputs
