@@ -63,6 +63,9 @@ class Baseline(ABC):
         self.dims = len(self.low)
         self.ds = len(self.state_low)
         self.scaled_high = np.ones(self.dims)  # an input at its upper bound scales to this
+        weights = getattr(params, "input_weights", None)  # only some baselines take them
+        if weights is not None:
+            self._weigh_inputs(weights)
         self.reward_range: tuple[float, float] | None = None
         self.stored = 0  # updates and add_point calls so far: what __len__ reports
         self.predictions = 0
@@ -87,7 +90,7 @@ class Baseline(ABC):
         self.reward_range = (min(low, reward), max(high, reward))
 
     # ---- inputs -------------------------------------------------------------------------
-    def weigh_inputs(self, weights: tuple[float, ...]) -> None:
+    def _weigh_inputs(self, weights: tuple[float, ...]) -> None:
         """Stretch each scaled input by its weight (4.5.2), so that distances count it that
         much more, as HEDGER's input_weights do: an input then scales to [0, weight]."""
         check_input_weights(weights, self.dims)

@@ -84,8 +84,6 @@ class LocallyWeightedAverage(Baseline):
         params: LwaParams | None = None,
     ) -> None:
         super().__init__(state_low, state_high, action_low, action_high, params or LwaParams())
-        if self.params.input_weights is not None:
-            self.weigh_inputs(self.params.input_weights)
         self.tree = KDTree(self.dims, self.params.bag_size)
         self.values = np.zeros(1024)  # values[i] belongs to the tree's point i
         self._search = PooledSearch()

@@ -253,7 +253,7 @@ WEIGHTED_LWA = LocallyWeightedAverage(*WIDE, LwaParams(input_weights=(1.0, 2.0, 
 @pytest.mark.parametrize(
     "model",
     [*all_baselines(), WEIGHTED_LWA],
-    ids=[*(type(m).__name__ for m in all_baselines()), "weighted LWA"],
+    ids=lambda m: type(m).__name__ + (" weighted" if m is WEIGHTED_LWA else ""),
 )
 def test_save_and_load_round_trip(model, tmp_path):
     random_training(model, np.random.default_rng(5))
