@@ -104,7 +104,7 @@ class HedgerParams:
     # q_t is the average of the points just stored one step nearer the reward, so each new
     # point keeps 1 - alpha (1 - gamma) of their value instead of gamma: with gamma 0.9
     # the homing values fall 2 % a step where they should fall 10 %. No learner uses it:
-    # homing and mountain-car both did worse with it (README)
+    # homing and mountain-car both did worse with it (docs/RESULTS.md)
     reward_bounds: tuple[float, float] | None = None  # declared (r_min, r_max), else observed
     input_weights: tuple[float, ...] | None = None  # distance weight per input after scaling
     # to [0, 1] (4.5.2); None: all 1

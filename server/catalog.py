@@ -111,9 +111,9 @@ first, k = 30, and where no action is known LWA ranks them (`jaql bench obstacle
 phase-two runs on seeds 0-19). It does worse with obstacles, which keep LWA."""
 OBSTACLE_HEADING_WEIGHT = _HOMING_LEARNER[HEADING_WEIGHT]
 """The obstacle world's headings count 5 times in HEDGER's distances (4.5.2), with or without
-obstacles, so a query's neighbours face the goal and the obstacles as it does (README, "Line-car
-and the robot tasks"): `hedger-default-k30-h5-ranked` for homing, `hedger-confident-h5` with
-obstacles."""
+obstacles, so a query's neighbours face the goal and the obstacles as it does
+(docs/RESULTS.md, "Line-car and the robot tasks"): `hedger-default-k30-h5-ranked` for homing,
+`hedger-confident-h5` with obstacles."""
 
 
 def _homing_defaults(p: dict[str, Any]) -> dict[str, Any]:
@@ -151,8 +151,8 @@ WORLDS: dict[str, WorldSpec] = {
         build=_mountain_car,
         drivers={"energy pumping": lambda env, rng: EnergyPumpingDriver(rng)},
         fallback=None,
-        # The bench's settings (learner/experiments/mountain_car.py; README, "Mountain-car
-        # with JAQL"), read from there so the two cannot drift apart.
+        # The bench's settings (learner/experiments/mountain_car.py; docs/RESULTS.md,
+        # "Mountain-car with JAQL"), read from there so the two cannot drift apart.
         defaults={
             "alpha": _MOUNTAIN_CAR_PROTOCOL.alpha,
             "gamma": _MOUNTAIN_CAR_PROTOCOL.gamma,
@@ -211,7 +211,7 @@ WORLDS: dict[str, WorldSpec] = {
         drivers={"example policy": lambda env, rng: ProportionalCorridorController(rng)},
         fallback="example policy",
         # Confident values first: with LWA as printed the greedy runs leave the demonstrated
-        # region (README, "Line-car and the robot tasks").
+        # region (docs/RESULTS.md, "Line-car and the robot tasks").
         defaults={
             "alpha": 0.2,
             "gamma": 0.99,

@@ -1,4 +1,5 @@
-"""The README's result tables are the benches' JSON in docs/, formatted (README, issue 4)."""
+"""The result tables of the README and docs/RESULTS.md are the benches' JSON in docs/,
+formatted (README, issue 4)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 README = (ROOT / "README.md").read_text(encoding="utf-8")
+RESULTS = (ROOT / "docs" / "RESULTS.md").read_text(encoding="utf-8")  # the full record
 
 
 def bench(name: str) -> dict:
@@ -37,7 +39,7 @@ def test_mountain_car_hedger_table_is_the_json(runs: int) -> None:
         f"{interval(point, 'success', 1)} %",
         f"{point['non_default']:.0f} %",
     ]
-    assert " | ".join(cells) + " |" in README
+    assert " | ".join(cells) + " |" in RESULTS
 
 
 @pytest.mark.parametrize(
@@ -60,13 +62,14 @@ def test_baseline_rows_are_the_json(name: str, runs: int) -> None:
         interval(point, "steps", 1),
         f"{interval(point, 'success', 1)} %",
     ]
-    assert "| " + " | ".join(cells) + " |" in README
+    assert "| " + " | ".join(cells) + " |" in RESULTS
 
 
 def test_line_car_figure_is_the_json() -> None:
     line_car = bench("line-car")
     figure = f"{line_car['final_mean']:.2f} ± {line_car['final_3sigma']:.2f}"
-    assert README.count(figure) >= 2  # the at-a-glance row and the line-car section
+    assert figure in README  # the at-a-glance row
+    assert figure in RESULTS  # the line-car section
 
 
 def test_speed_table_is_the_json() -> None:
@@ -113,4 +116,4 @@ def test_robot_task_rows_are_the_json(name: str, starts: int) -> None:
     final = data["curve"][-1]["runs"]
     for runs in (end_of_phase_one, final):
         point = curve_point(name, runs)
-        assert f"{interval(point, 'successes', 1)} of {starts}" in README, (name, runs)
+        assert f"{interval(point, 'successes', 1)} of {starts}" in RESULTS, (name, runs)

@@ -86,7 +86,7 @@ class ActionPenalty(gym.Wrapper):
 
 
 HEDGER_WEIGHTS = (1.0, 2.0, 3.0)  # 4.5.2's distance weights on (x, v, a): the velocity twice,
-# the action three times (README, "Mountain-car with JAQL")
+# the action three times (docs/RESULTS.md, "Mountain-car with JAQL")
 
 BASELINES: dict[str, tuple[Callable[..., ValueFunction], Callable[..., Any]]] = {
     # name: (approximator, its parameters); both take the protocol's alpha and gamma
@@ -95,7 +95,7 @@ BASELINES: dict[str, tuple[Callable[..., ValueFunction], Callable[..., Any]]] = 
     "cmac-penalty": (Cmac, CmacParams),  # figure 7.2: trained on ActionPenalty rewards
     "lwa": (LocallyWeightedAverage, LwaParams),  # figure 7.3
     # The averager with HEDGER's neighbourhood (the "hedger" learner's k = 30 and distance
-    # weights), so that the comparison is only the approximator (README, table 7.2)
+    # weights), so that the comparison is only the approximator (docs/RESULTS.md, table 7.2)
     "lwa-weighted": (
         LocallyWeightedAverage,
         functools.partial(LwaParams, k=30, input_weights=HEDGER_WEIGHTS),
@@ -270,7 +270,7 @@ LEARNERS: dict[str, dict[str, Any]] = {
     # An earlier stop's ablation (jaql bench ablation, 20 runs, then k = 15) found automatic
     # bandwidth worse; rerun on the learner above it finds no difference. This variant keeps
     # that stop's HEDGER (k = 15, the action weighted 3) with the fixed bandwidth (0.15 in
-    # scaled units) instead; the README gives its figures.
+    # scaled units) instead; docs/RESULTS.md gives its figures.
     "hedger-fixed-bandwidth": {"input_weights": (1.0, 1.0, 3.0), "k": 15, "auto_bandwidth": False},
 }
 """HEDGER variants: overrides of HedgerParams."""

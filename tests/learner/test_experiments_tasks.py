@@ -44,7 +44,7 @@ def test_line_car_learning_keeps_the_car_in_the_box():
     # 2 and 3 stay in the box, seed 1 does not yet; 2 and 3 also beat standing still). This
     # early, HEDGER as printed (k = 10, no prefer_confident) learns fastest; the bench's
     # k = 30 keeps 2 of these 4 seeds in the box after 6 runs, and all of seeds 0-9 from
-    # run 30 on (README).
+    # run 30 on (docs/RESULTS.md).
     stayed = better = 0
     for seed in range(4):
         protocol = LineCarProtocol(runs=6, evaluate_every=6, k=10, prefer_confident=False)
