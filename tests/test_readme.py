@@ -117,3 +117,35 @@ def test_robot_task_rows_are_the_json(name: str, starts: int) -> None:
     for runs in (end_of_phase_one, final):
         point = curve_point(name, runs)
         assert f"{interval(point, 'successes', 1)} of {starts}" in RESULTS, (name, runs)
+
+
+ABLATION_ROWS = {
+    "ivh_check": "IVH check",
+    "averaging_when_unsure": "averaging when unsure",
+    "region_smoothing": "region updating",
+    "automatic_bandwidth": "automatic bandwidth",
+    "reverse_cache": "reverse cache",
+}
+
+
+def p_value(p: float) -> str:
+    """The tables' p: '< 0.001', three places below 0.01, else two."""
+    if p < 0.001:
+        return "< 0.001"
+    return f"{p:.3f}" if p < 0.01 else f"{p:.2f}"
+
+
+@pytest.mark.parametrize("feature", sorted(ABLATION_ROWS))
+def test_ablation_row_is_the_json(feature: str) -> None:
+    found = bench("ablation-100")["features"][feature]
+    metrics = ("reward", "steps", "success")
+    verdicts = " ".join(found[m]["verdict"] for m in metrics)
+    p_values = ", ".join(p_value(found[m]["p"]) for m in metrics)
+    opening = "p " if p_values.startswith("<") else "p = "  # "(p < 0.001, ...)"
+    rows = [
+        line
+        for line in RESULTS.splitlines()
+        if line.startswith(f"| {ABLATION_ROWS[feature]} |") and "(p" in line
+    ]
+    assert len(rows) == 1, rows
+    assert f"| {verdicts} ({opening}{p_values}) |" in rows[0]
