@@ -11,6 +11,18 @@ from pathlib import Path
 from learner.experiments.benches import all_benches
 
 
+class DefaultsShown(argparse.HelpFormatter):
+    """Help that ends with each option's default, unless the help already gives it or the
+    option has none worth showing (None, off)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        shown = action.default is not None and action.default is not False  # 0 is shown
+        if "(default" in text or not shown or action.default == argparse.SUPPRESS:
+            return text
+        return text + " (default %(default)s)"
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand and bench."""
     parser = argparse.ArgumentParser(
@@ -44,7 +56,9 @@ def build_parser() -> argparse.ArgumentParser:
     from server.benches import SERVER_BENCHES  # lazily: the benches need the server's packages
 
     for entry in [*all_benches(), *SERVER_BENCHES]:
-        sub = benches.add_parser(entry.name, help=entry.help, description=entry.help)
+        sub = benches.add_parser(
+            entry.name, help=entry.help, description=entry.help, formatter_class=DefaultsShown
+        )
         sub.add_argument("--json", type=Path, metavar="PATH", help="write the figures as JSON")
         entry.add_arguments(sub)
         sub.set_defaults(run=entry.run)
