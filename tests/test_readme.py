@@ -135,9 +135,10 @@ def p_value(p: float) -> str:
     return f"{p:.3f}" if p < 0.01 else f"{p:.2f}"
 
 
+@pytest.mark.parametrize("name", ["ablation-100", "ablation-200"])
 @pytest.mark.parametrize("feature", sorted(ABLATION_ROWS))
-def test_ablation_row_is_the_json(feature: str) -> None:
-    found = bench("ablation-100")["features"][feature]
+def test_ablation_row_is_the_json(name: str, feature: str) -> None:
+    found = bench(name)["features"][feature]
     metrics = ("reward", "steps", "success")
     verdicts = " ".join(found[m]["verdict"] for m in metrics)
     p_values = ", ".join(p_value(found[m]["p"]) for m in metrics)
