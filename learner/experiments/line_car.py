@@ -59,6 +59,10 @@ class LineCarProtocol:
             )
         if self.k < MIN_K:
             raise ValueError(f"k must be >= {MIN_K} (the inputs (p, v, a) plus 2), got {self.k}")
+        if not 0 <= self.epsilon <= 1:
+            raise ValueError(f"epsilon must be in [0, 1], got {self.epsilon}; e.g. --epsilon 0.1")
+        if not self.sigma >= 0:
+            raise ValueError(f"sigma must be >= 0 [m/s^2], got {self.sigma}; e.g. --sigma 0.1")
 
 
 def make_hedger(env: LineCarEnv, protocol: LineCarProtocol) -> Hedger:
@@ -180,6 +184,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--k", type=int, default=LineCarProtocol.k, help="LWR neighbours")
     parser.add_argument(
+        "--epsilon",
+        type=float,
+        default=LineCarProtocol.epsilon,
+        help="exploration probability (ours: 7.2 does not state it)",
+    )
+    parser.add_argument(
+        "--sigma",
+        type=float,
+        default=LineCarProtocol.sigma,
+        help="exploration noise on the greedy action [m/s^2]",
+    )
+    parser.add_argument(
         "--prefer-confident",
         action=argparse.BooleanOptionalAction,
         default=LineCarProtocol.prefer_confident,
@@ -198,11 +214,14 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         evaluate_every=args.evaluate_every,
         k=args.k,
         prefer_confident=args.prefer_confident,
+        epsilon=args.epsilon,
+        sigma=args.sigma,
     )
     start = time.perf_counter()
     print(
         f"line-car, {args.seeds} seed(s) x {args.runs} training runs, k = {protocol.k}, "
-        f"prefer_confident {protocol.prefer_confident}",
+        f"prefer_confident {protocol.prefer_confident}, epsilon {protocol.epsilon}, "
+        f"sigma {protocol.sigma}",
         flush=True,
     )
     with ProcessPoolExecutor(max_workers=args.workers) as pool:

@@ -308,6 +308,33 @@ def test_line_car_k_below_the_inputs_plus_two_is_refused():
         LineCarProtocol(k=4)
 
 
+@pytest.mark.parametrize(
+    ("settings", "message"),
+    [
+        ({"epsilon": 1.5}, "epsilon must be in \\[0, 1\\], got 1.5; e.g. --epsilon 0.1"),
+        ({"epsilon": -0.1}, "epsilon must be in \\[0, 1\\], got -0.1"),
+        ({"sigma": -1.0}, "sigma must be >= 0 \\[m/s\\^2\\], got -1.0; e.g. --sigma 0.1"),
+        ({"sigma": float("nan")}, "sigma must be >= 0"),
+    ],
+)
+def test_line_car_bad_exploration_is_refused(settings, message):
+    with pytest.raises(ValueError, match=message):
+        LineCarProtocol(**settings)
+
+
+def test_line_car_exploration_options_reach_the_protocol(tmp_path):
+    # The JSON's config is the protocol the seeds ran, and its final reward is run_seed's
+    # under that protocol: a bench that dropped the options would run epsilon 0.1.
+    path = tmp_path / "line.json"
+    argv = ["bench", "line-car", "--runs", "2", "--evaluate-every", "2", "--seeds", "1"]
+    options = ["--epsilon", "0.6", "--sigma", "0.7", "--workers", "1", "--json", str(path)]
+    assert main([*argv, *options]) == 0
+    figures = json.loads(path.read_text())
+    assert (figures["config"]["epsilon"], figures["config"]["sigma"]) == (0.6, 0.7)
+    explored = LineCarProtocol(runs=2, evaluate_every=2, epsilon=0.6, sigma=0.7)
+    assert figures["final_rewards"] == [run_seed(0, explored)[-1]["reward"]]
+
+
 def test_held_out_seeds_are_named_in_plot_titles():
     assert seeds_label(Namespace(seeds=5, first_seed=0)) == "5 seeds"
     assert seeds_label(Namespace(seeds=10, first_seed=10)) == "seeds 10-19"
