@@ -70,8 +70,8 @@ class JaqlParams:
     def __post_init__(self) -> None:
         if not 0 <= self.epsilon <= 1:
             raise ValueError(f"epsilon must be in [0, 1], got {self.epsilon}")
-        if self.sigma < 0:
-            raise ValueError(f"sigma must be >= 0 (action units), got {self.sigma}")
+        if not self.sigma >= 0:  # written so that NaN fails too
+            raise ValueError(f"sigma must be a number >= 0 (action units), got {self.sigma}")
 
 
 class Experience(NamedTuple):

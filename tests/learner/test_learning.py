@@ -68,3 +68,18 @@ def test_learner_walks_to_the_goal_faster_than_its_demonstrator(name):
     # From 0 the best walk takes 10 steps; the demonstrator needed clearly more. Within 50 %.
     assert found.result.steps[0] < np.mean(demo_steps)
     assert found.result.steps[0] <= 15
+
+
+@pytest.mark.parametrize(
+    ("settings", "message"),
+    [
+        ({"epsilon": float("nan")}, "epsilon must be in \\[0, 1\\], got nan"),
+        ({"epsilon": 1.01}, "epsilon must be in \\[0, 1\\], got 1.01"),
+        ({"sigma": -0.5}, "sigma must be a number >= 0 \\(action units\\), got -0.5"),
+        # NaN noise would make every exploratory action NaN, refused only later by the world
+        ({"sigma": float("nan")}, "sigma must be a number >= 0 \\(action units\\), got nan"),
+    ],
+)
+def test_bad_exploration_settings_are_refused(settings, message):
+    with pytest.raises(ValueError, match=message):
+        JaqlParams(**settings)
