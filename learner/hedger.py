@@ -603,10 +603,11 @@ class Hedger:
         for leaf in self.tree.retired_leaves():  # split leaves: their points moved on
             self.leaf_bandwidth.pop(int(leaf), None)
         estimated = 0
-        for leaf in self.tree.touched_leaves():
+        touched = self.tree.touched_leaves()
+        if len(self.tree) <= self.params.k:
+            return 0  # no point has k others to be predicted from yet
+        for leaf in touched:
             members = np.asarray(self.tree.leaf_points(leaf))
-            if len(members) <= self.params.k:
-                continue
             self.leaf_bandwidth[int(leaf)] = self._leaf_bandwidth(members)
             estimated += 1
         return estimated

@@ -208,6 +208,24 @@ def test_automatic_bandwidths_are_per_leaf_and_inside_the_search_range():
     assert all(low <= h <= high for h in hedger.leaf_bandwidth.values())
 
 
+def test_every_leaf_gets_a_bandwidth_when_k_is_near_the_bag_size():
+    # A leaf's points are predicted from their k nearest points anywhere in the store, so a
+    # leaf needs no more than k points of its own: with k = 30 and bags of 32 (the benches'
+    # settings) leaves hold 16-32 points and almost none would be estimated otherwise.
+    hedger = filled(HedgerParams(reward_bounds=(-5, 5), bag_size=32, k=30), linear, 7)
+    hedger.refresh_bandwidths()
+    leaves = hedger.tree.leaf_ids()
+    assert all(len(hedger.tree.leaf_points(leaf)) <= 32 for leaf in leaves)
+    assert set(hedger.leaf_bandwidth) == {int(leaf) for leaf in leaves}
+
+
+def test_no_bandwidth_is_estimated_before_the_store_holds_more_than_k_points():
+    hedger = filled(HedgerParams(reward_bounds=(-5, 5), bag_size=32, k=30), linear, 3)
+    assert len(hedger) == 27
+    assert hedger.refresh_bandwidths() == 0
+    assert hedger.leaf_bandwidth == {}
+
+
 @pytest.mark.parametrize(
     ("states", "actions"),
     [
