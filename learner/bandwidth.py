@@ -48,7 +48,30 @@ class LOONeighbours(NamedTuple):
     neighbour_y: FloatArray  # (n_eval, k)
     queries: FloatArray  # (n_eval, d) the left-out points
     targets: FloatArray  # (n_eval,) their outputs
-    excess_distance: FloatArray  # (n_eval, k) sqrt(d_i^2 - d_nearest^2), see loo_weights
+    excess_distance: FloatArray  # (n_eval, k) sqrt(d_i^2 - d_nearest^2), see _lwr_at
+    distance: FloatArray  # (n_eval, k) d_i, for the kappa radius
+
+
+@dataclass(frozen=True)
+class Fallback:
+    """How the predictions being cross-validated answer where LWR may not (4.7.1).
+
+    With a kappa, a left-out point is predicted as algorithm 7 with 4.7.1's radius
+    h sqrt(-ln kappa) predicts a query: by LWR only if all k neighbours lie inside the radius,
+    else by the weighted average of those inside (use_lwa) or the default value. So a
+    bandwidth too small for the data's spacing pays for the answers it leaves to the fallback,
+    instead of being scored by LWR fits that HEDGER would never make.
+    """
+
+    kappa: float  # lowest kernel weight of a neighbour, in (0, 1)
+    use_lwa: bool = True  # False: the default value answers
+    default: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not 0 < self.kappa < 1:
+            raise ValueError(f"kappa must be in (0, 1), got {self.kappa}")
+        if not math.isfinite(self.default):
+            raise ValueError(f"the default value must be finite, got {self.default}")
 
 
 def loocv_error(
@@ -57,16 +80,18 @@ def loocv_error(
     bandwidth: float,
     k: int,
     evaluate: npt.ArrayLike | None = None,
+    fallback: Fallback | None = None,
 ) -> float:
     """Mean squared leave-one-out error of LWR (algorithm 2) with bandwidth h.
 
     x: (n, d) inputs in scaled units; y: (n,) outputs. Each point is predicted from its k
     nearest other points (brute force, vectorised: n is a kd-tree leaf plus its surroundings).
     evaluate: the points whose errors are averaged (indices or an (n,) bool mask; None: all),
-    e.g. one leaf's points, while their neighbours come from all of x.
+    e.g. one leaf's points, while their neighbours come from all of x. fallback: predict as
+    algorithm 7 with the kappa radius does (None: LWR on all k neighbours, whatever h).
     """
     _check_bandwidth(bandwidth)
-    return _mean_squared_error(loo_neighbours(x, y, k, evaluate), bandwidth)
+    return _mean_squared_error(loo_neighbours(x, y, k, evaluate), bandwidth, fallback)
 
 
 def select_bandwidth(
@@ -77,6 +102,7 @@ def select_bandwidth(
     *,
     xatol: float = DEFAULT_XATOL,
     evaluate: npt.ArrayLike | None = None,
+    fallback: Fallback | None = None,
 ) -> float:
     """The bandwidth in bounds minimising loocv_error, by Brent's method over ln h.
 
@@ -91,7 +117,7 @@ def select_bandwidth(
     _check_xatol(xatol)
     neighbours = loo_neighbours(x, y, k, evaluate)
     result = minimize_scalar(
-        lambda log_h: _mean_squared_error(neighbours, math.exp(log_h)),
+        lambda log_h: _mean_squared_error(neighbours, math.exp(log_h), fallback),
         bounds=(math.log(low), math.log(high)),
         method="bounded",
         options={"xatol": xatol},
@@ -113,27 +139,52 @@ def loo_neighbours(
     nearest = np.argpartition(squared, k - 1, axis=1)[:, :k]  # (n_eval, k), unordered
     chosen = np.take_along_axis(squared, nearest, axis=1)  # (n_eval, k)
     excess = np.sqrt(chosen - chosen.min(axis=1, keepdims=True))
-    return LOONeighbours(points[nearest], values[nearest], points[rows], values[rows], excess)
-
-
-def loo_weights(neighbours: LOONeighbours, bandwidth: float) -> FloatArray:
-    """Kernel weights relative to the nearest neighbour's, (n_eval, k).
-
-    exp(-(d_i^2 - d_1^2) / h^2) = k_i / k_1: LWR does not change when all of a query's weights
-    are scaled together, and these never all underflow to zero, however small h is.
-    """
-    return gaussian_kernel(neighbours.excess_distance, bandwidth)
-
-
-def _mean_squared_error(neighbours: LOONeighbours, bandwidth: float) -> float:
-    """Mean squared error of the leave-one-out LWR predictions at this bandwidth."""
-    fit = lwr_predict(
-        neighbours.neighbour_x,
-        neighbours.neighbour_y,
-        neighbours.queries,
-        loo_weights(neighbours, bandwidth),
+    return LOONeighbours(
+        points[nearest], values[nearest], points[rows], values[rows], excess, np.sqrt(chosen)
     )
-    return float(np.mean((fit.prediction - neighbours.targets) ** 2))
+
+
+def _mean_squared_error(
+    neighbours: LOONeighbours, bandwidth: float, fallback: Fallback | None = None
+) -> float:
+    """Mean squared error of the leave-one-out predictions at this bandwidth."""
+    if fallback is None:
+        prediction = _lwr_at(neighbours, bandwidth, slice(None))
+    else:
+        prediction = _predict_with_radius(neighbours, bandwidth, fallback)
+    return float(np.mean((prediction - neighbours.targets) ** 2))
+
+
+def _lwr_at(neighbours: LOONeighbours, bandwidth: float, rows: slice | IntArray) -> FloatArray:
+    """LWR predictions of the chosen rows' left-out points.
+
+    Weighted by exp(-(d_i^2 - d_1^2) / h^2) = k_i / k_1: LWR does not change when all of a
+    query's weights are scaled together, and these never all underflow, however small h is.
+    """
+    return lwr_predict(
+        neighbours.neighbour_x[rows],
+        neighbours.neighbour_y[rows],
+        neighbours.queries[rows],
+        gaussian_kernel(neighbours.excess_distance[rows], bandwidth),
+    ).prediction
+
+
+def _predict_with_radius(
+    neighbours: LOONeighbours, bandwidth: float, fallback: Fallback
+) -> FloatArray:
+    """Algorithm 7's answers with 4.7.1's radius (hull aside): LWR where all k neighbours lie
+    inside it, else the fallback's."""
+    weights = gaussian_kernel(neighbours.distance, bandwidth)
+    inside = weights >= fallback.kappa
+    prediction = np.full(len(neighbours.targets), fallback.default)
+    if fallback.use_lwa:
+        some = inside.any(axis=1)
+        kept = np.where(inside, weights, 0.0)[some]
+        prediction[some] = (kept * neighbours.neighbour_y[some]).sum(axis=1) / kept.sum(axis=1)
+    enough = np.flatnonzero(inside.all(axis=1))
+    if enough.size:
+        prediction[enough] = _lwr_at(neighbours, bandwidth, enough)
+    return prediction
 
 
 def _evaluated_rows(evaluate: npt.ArrayLike | None, n: int) -> IntArray:

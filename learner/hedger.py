@@ -28,7 +28,7 @@ from learner.action_search import (
     greedy_at_scaled_state,
     greedy_at_scaled_states,
 )
-from learner.bandwidth import select_bandwidth
+from learner.bandwidth import Fallback, select_bandwidth
 from learner.hull import inside_hull
 from learner.kdtree import KDTree
 from learner.local_fit import hull_and_fit_few, hull_and_fit_one
@@ -624,6 +624,7 @@ class Hedger:
             self.params.k,
             self.params.bandwidth_range,
             evaluate=evaluate,
+            fallback=Fallback(self.params.kappa, self.params.use_lwa, self.params.default_q),
         )
 
     # ---- persistence --------------------------------------------------------------------

@@ -10,6 +10,7 @@ import pytest
 from learner.bandwidth import (
     DEFAULT_BOUNDS,
     BandwidthParams,
+    Fallback,
     loocv_error,
     select_bandwidth,
 )
@@ -117,6 +118,47 @@ def test_loocv_error_against_a_loop() -> None:
     assert loocv_error(x, y, bandwidth, k, evaluate=as_mask) == pytest.approx(
         loocv_error(x, y, bandwidth, k, evaluate=leaf)
     )
+
+
+@pytest.mark.parametrize("use_lwa", [True, False])
+def test_loocv_with_the_kappa_radius_predicts_as_algorithm_7_does(use_lwa) -> None:
+    # A loop oracle: LWR where all k neighbours lie inside h sqrt(-ln kappa) (4.7.1), else the
+    # kernel-weighted mean of those inside (or the default), else the default.
+    rng = np.random.default_rng(4)
+    x = np.concatenate([rng.random((12, 2)) * 0.2, 0.6 + rng.random((8, 2)) * 0.4, [[0.95, 0.05]]])
+    y = np.cos(4 * x[:, 0]) - x[:, 1]
+    k, bandwidth, kappa, default = 5, 0.08, 0.01, -0.25
+    radius = bandwidth * np.sqrt(-np.log(kappa))
+    squared_errors, answers = [], set()
+    for i in range(len(x)):
+        others = np.delete(np.arange(len(x)), i)
+        distances = np.linalg.norm(x[others] - x[i], axis=1)
+        order = np.argsort(distances)[:k]
+        nearest, near_distances = others[order], distances[order]
+        weights = gaussian_kernel(near_distances, bandwidth)
+        inside = near_distances <= radius
+        if inside.all():
+            fit = lwr_predict(x[nearest][None], y[nearest][None], x[i][None], weights[None])
+            prediction, answer = fit.prediction[0], "lwr"
+        elif inside.any() and use_lwa:
+            prediction = lwa_predict(y[nearest][None], weights[None], inside[None])[0]
+            answer = "lwa"
+        else:
+            prediction, answer = default, "default"
+        answers.add(answer)
+        squared_errors.append((prediction - y[i]) ** 2)
+    fallback = Fallback(kappa, use_lwa, default)
+    assert loocv_error(x, y, bandwidth, k, fallback=fallback) == pytest.approx(
+        np.mean(squared_errors)
+    )
+    assert answers == ({"lwr", "lwa", "default"} if use_lwa else {"lwr", "default"})
+    assert loocv_error(x, y, bandwidth, k) != pytest.approx(np.mean(squared_errors))
+
+
+def test_a_fallback_needs_kappa_in_the_open_unit_interval_and_a_finite_default() -> None:
+    for bad in ({"kappa": 0.0}, {"kappa": 1.0}, {"kappa": 0.01, "default": np.nan}):
+        with pytest.raises(ValueError, match=r"kappa|default"):
+            Fallback(**bad)
 
 
 def test_selection_stays_in_bounds_and_per_leaf_calls_work() -> None:

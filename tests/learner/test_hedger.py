@@ -7,6 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from learner.bandwidth import Fallback, select_bandwidth
 from learner.hedger import Hedger, HedgerParams, Reason, Source
 from learner.lwr import gaussian_kernel
 
@@ -217,6 +218,32 @@ def test_every_leaf_gets_a_bandwidth_when_k_is_near_the_bag_size():
     leaves = hedger.tree.leaf_ids()
     assert all(len(hedger.tree.leaf_points(leaf)) <= 32 for leaf in leaves)
     assert set(hedger.leaf_bandwidth) == {int(leaf) for leaf in leaves}
+
+
+def test_a_leaf_bandwidth_cross_validates_hedgers_own_predictions():
+    # The leave-one-out predictions use HEDGER's kappa radius and its fallback (4.7.1), so the
+    # chosen bandwidth is the one minimising the errors of the predictions HEDGER would make.
+    params = HedgerParams(
+        reward_bounds=(-5, 5), bag_size=16, k=8, use_lwa=False, default_q=0.5, bandwidth_every=10**6
+    )
+    hedger = Hedger(*UNIT, params)
+    points = np.random.default_rng(5).random((150, 3))  # no ties among the distances
+    for point in points:
+        hedger.add_point(point[:2], point[2:], np.sin(6 * point[0]) * np.cos(5 * point[1]))
+    hedger.refresh_bandwidths()
+    stored = hedger.tree.points[: len(hedger)], hedger.values[: len(hedger)]
+    fallback = Fallback(params.kappa, use_lwa=False, default=0.5)
+    plain_differs = False
+    for leaf in hedger.tree.leaf_ids().tolist():
+        members = hedger.tree.leaf_points(leaf)
+        chosen = functools.partial(
+            select_bandwidth, *stored, params.k, params.bandwidth_range, evaluate=members
+        )
+        assert hedger.leaf_bandwidth[leaf] == pytest.approx(chosen(fallback=fallback), rel=1e-9)
+        plain_differs |= hedger.leaf_bandwidth[leaf] < 0.9 * chosen() or (
+            hedger.leaf_bandwidth[leaf] > 1.1 * chosen()
+        )
+    assert plain_differs  # plain LWR on all k neighbours would have chosen otherwise
 
 
 def test_no_bandwidth_is_estimated_before_the_store_holds_more_than_k_points():
