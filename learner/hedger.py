@@ -91,6 +91,10 @@ class HedgerParams:
     use_lwa: bool = True  # unsure predictions answered by LWA instead of default_q
     smoothing: bool = True  # region smoothing of the neighbours (algorithm 8 lines 7-8)
     auto_bandwidth: bool = True  # per-leaf LOOCV bandwidth (4.7.2)
+    bandwidth_cv_radius: bool = False  # True: the LOOCV predicts each left-out point as
+    # algorithm 7 would, LWR only where all k neighbours lie inside the kappa radius, else
+    # the fallback (ours; False fits LWR on all k whatever h, which favours bandwidths too
+    # small for the radius to hold k points: see bandwidth.Fallback)
     prefer_confident: bool = False  # True: the greedy search ranks every confident value
     # above every unsure one (ours; False is algorithm 9 as printed, where an unsure LWA or
     # default value can win the max over actions whose values HEDGER knows)
@@ -624,8 +628,14 @@ class Hedger:
             self.params.k,
             self.params.bandwidth_range,
             evaluate=evaluate,
-            fallback=Fallback(self.params.kappa, self.params.use_lwa, self.params.default_q),
+            fallback=self._cv_fallback(),
         )
+
+    def _cv_fallback(self) -> Fallback | None:
+        """How the bandwidth's cross-validation predicts (bandwidth_cv_radius)."""
+        if not self.params.bandwidth_cv_radius:
+            return None
+        return Fallback(self.params.kappa, self.params.use_lwa, self.params.default_q)
 
     # ---- persistence --------------------------------------------------------------------
     def save(self, path: str | Path) -> None:

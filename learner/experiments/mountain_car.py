@@ -266,7 +266,17 @@ LEARNERS: dict[str, dict[str, Any]] = {
     # 70 % at run 100; weighted 2, seeds 100-101 x 300 runs: 91.5-95.0 % from run 60 on.
     # Greedy runs that fail sit in the valley pushing against the slope: narrower
     # neighbourhoods along v keep the cars moving left apart from those moving right.
-    "hedger": {"input_weights": HEDGER_WEIGHTS, "k": 30, "prefer_confident": True},
+    # The fixed bandwidth (0.15, scaled), not per-leaf LOOCV: until commit b413598 leaves of
+    # k points or fewer were never estimated, which with k = 30 and bags of 32 was almost
+    # every leaf, so every setting above was measured with the bandwidth effectively fixed.
+    # With the per-leaf bandwidth working (and its LOOCV predicting as algorithm 7 does),
+    # seeds 0-3 x 500 runs collapsed to 25-31 % success by run 300-400 (docs/RESULTS.md).
+    "hedger": {
+        "input_weights": HEDGER_WEIGHTS,
+        "k": 30,
+        "prefer_confident": True,
+        "auto_bandwidth": False,
+    },
     # An earlier stop's ablation (jaql bench ablation, 20 runs, then k = 15) found automatic
     # bandwidth worse; rerun on the learner above it finds no difference. This variant keeps
     # that stop's HEDGER (k = 15, the action weighted 3) with the fixed bandwidth (0.15 in

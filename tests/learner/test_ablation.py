@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import pytest
 from scipy import stats
@@ -67,8 +68,10 @@ def test_every_feature_reaches_its_switch_and_the_rest_is_the_mountain_car_hedge
             assert params.input_weights == LEARNERS["hedger"].get("input_weights")
             assert params.bandwidth == HedgerParams().bandwidth  # the fixed one when off
     everything = Combination.from_index(31)
+    # The mountain-car bench's HEDGER is every feature but the per-leaf bandwidth.
+    as_the_bench = replace(everything, automatic_bandwidth=False)
     assert (
-        make_hedger(env, TINY, **everything.hedger_overrides()).params
+        make_hedger(env, TINY, **as_the_bench.hedger_overrides()).params
         == make_hedger(env, TINY, **LEARNERS["hedger"]).params
     )
     assert everything.jaql_params(TINY).reverse_cache

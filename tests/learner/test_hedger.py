@@ -220,11 +220,19 @@ def test_every_leaf_gets_a_bandwidth_when_k_is_near_the_bag_size():
     assert set(hedger.leaf_bandwidth) == {int(leaf) for leaf in leaves}
 
 
-def test_a_leaf_bandwidth_cross_validates_hedgers_own_predictions():
-    # The leave-one-out predictions use HEDGER's kappa radius and its fallback (4.7.1), so the
-    # chosen bandwidth is the one minimising the errors of the predictions HEDGER would make.
+@pytest.mark.parametrize("cv_radius", [True, False])
+def test_a_leaf_bandwidth_cross_validates_as_bandwidth_cv_radius_says(cv_radius):
+    # With the switch, the leave-one-out predictions use HEDGER's kappa radius and its
+    # fallback (4.7.1): the chosen bandwidth minimises the errors of the predictions HEDGER
+    # would make. Without it, LWR on all k neighbours whatever the bandwidth.
     params = HedgerParams(
-        reward_bounds=(-5, 5), bag_size=16, k=8, use_lwa=False, default_q=0.5, bandwidth_every=10**6
+        reward_bounds=(-5, 5),
+        bag_size=16,
+        k=8,
+        use_lwa=False,
+        default_q=0.5,
+        bandwidth_every=10**6,
+        bandwidth_cv_radius=cv_radius,
     )
     hedger = Hedger(*UNIT, params)
     points = np.random.default_rng(5).random((150, 3))  # no ties among the distances
@@ -232,18 +240,22 @@ def test_a_leaf_bandwidth_cross_validates_hedgers_own_predictions():
         hedger.add_point(point[:2], point[2:], np.sin(6 * point[0]) * np.cos(5 * point[1]))
     hedger.refresh_bandwidths()
     stored = hedger.tree.points[: len(hedger)], hedger.values[: len(hedger)]
-    fallback = Fallback(params.kappa, use_lwa=False, default=0.5)
-    plain_differs = False
+    with_radius = Fallback(params.kappa, use_lwa=False, default=0.5)
+    differ = 0
     for leaf in hedger.tree.leaf_ids().tolist():
-        members = hedger.tree.leaf_points(leaf)
         chosen = functools.partial(
-            select_bandwidth, *stored, params.k, params.bandwidth_range, evaluate=members
+            select_bandwidth,
+            *stored,
+            params.k,
+            params.bandwidth_range,
+            evaluate=hedger.tree.leaf_points(leaf),
         )
-        assert hedger.leaf_bandwidth[leaf] == pytest.approx(chosen(fallback=fallback), rel=1e-9)
-        plain_differs |= hedger.leaf_bandwidth[leaf] < 0.9 * chosen() or (
-            hedger.leaf_bandwidth[leaf] > 1.1 * chosen()
-        )
-    assert plain_differs  # plain LWR on all k neighbours would have chosen otherwise
+        expected, other = chosen(fallback=with_radius), chosen()
+        if not cv_radius:
+            expected, other = other, expected
+        assert hedger.leaf_bandwidth[leaf] == pytest.approx(expected, rel=1e-9)
+        differ += not 0.9 < other / expected < 1.1
+    assert differ > 0  # the two cross-validations choose differently on some leaves
 
 
 def test_no_bandwidth_is_estimated_before_the_store_holds_more_than_k_points():
