@@ -20,7 +20,7 @@ from learner.baselines import (
     TabularParams,
     TabularQ,
 )
-from learner.experiments.line_car import LineCarProtocol
+from learner.experiments.line_car import LINE_CAR_HEDGER, LineCarProtocol
 from learner.experiments.mountain_car import LEARNERS as MOUNTAIN_CAR_LEARNERS
 from learner.experiments.mountain_car import MountainCarProtocol
 from learner.experiments.robot_tasks import HEADING_WEIGHT, distance_weights
@@ -103,7 +103,8 @@ def _indexed_starts(count: int) -> Callable[[gym.Env], list[dict[str, Any]]]:
 
 _HOMING_LEARNER = ROBOT_LEARNERS["hedger-default-k30-h5-ranked"]
 HOMING_DEFAULTS = {
-    key: _HOMING_LEARNER[key] for key in ("k", "use_lwa", "prefer_confident", "lwa_ranks_unknown")
+    key: _HOMING_LEARNER[key]
+    for key in ("k", "use_lwa", "prefer_confident", "lwa_ranks_unknown", "auto_bandwidth")
 }
 """Homing's learner (7.4.1): the constant default where HEDGER is unsure, confident values
 first, k = 30, and where no action is known LWA ranks them (`jaql bench obstacles --obstacles
@@ -159,6 +160,7 @@ WORLDS: dict[str, WorldSpec] = {
             "epsilon": _MOUNTAIN_CAR_PROTOCOL.epsilon,
             "sigma": _MOUNTAIN_CAR_PROTOCOL.sigma,
             "prefer_confident": _MOUNTAIN_CAR_HEDGER["prefer_confident"],
+            "auto_bandwidth": _MOUNTAIN_CAR_HEDGER["auto_bandwidth"],
         },
         hedger={
             "k": _MOUNTAIN_CAR_HEDGER["k"],
@@ -191,7 +193,11 @@ WORLDS: dict[str, WorldSpec] = {
             "sigma": _LINE_CAR_PROTOCOL.sigma,
             "prefer_confident": _LINE_CAR_PROTOCOL.prefer_confident,
         },
-        hedger={"k": _LINE_CAR_PROTOCOL.k, "horizon": _LINE_CAR_PROTOCOL.max_steps},
+        hedger={
+            "k": _LINE_CAR_PROTOCOL.k,
+            "horizon": _LINE_CAR_PROTOCOL.max_steps,
+            **LINE_CAR_HEDGER,
+        },
         evaluation=lambda _: [{"state": list(START_STATE)}],
         demonstration_start=lambda _: {"state": list(START_STATE)},
     ),

@@ -65,6 +65,13 @@ class LineCarProtocol:
             raise ValueError(f"sigma must be >= 0 [m/s^2], got {self.sigma}; e.g. --sigma 0.1")
 
 
+LINE_CAR_HEDGER: dict[str, Any] = {"bandwidth_cv_radius": True}
+"""HEDGER settings beyond the protocol's. The per-leaf bandwidth's cross-validation predicts
+as algorithm 7 does, with the kappa radius. Plain LOOCV, now that it estimates every leaf
+(commit b413598), picked bandwidths at the bottom of the range, and 4 of seeds 0-9 left the
+track (docs/RESULTS.md)."""
+
+
 def make_hedger(env: LineCarEnv, protocol: LineCarProtocol) -> Hedger:
     """HEDGER over (p, v, a), every feature on.
 
@@ -84,6 +91,7 @@ def make_hedger(env: LineCarEnv, protocol: LineCarProtocol) -> Hedger:
         gamma=protocol.gamma,
         horizon=protocol.max_steps,
         prefer_confident=protocol.prefer_confident,
+        **LINE_CAR_HEDGER,
     )
     space, actions = env.observation_space, env.action_space
     return Hedger(space.low, space.high, actions.low, actions.high, params)

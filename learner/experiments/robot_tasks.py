@@ -84,7 +84,16 @@ LEARNERS: dict[str, dict[str, Any]] = {
     # Homing's learner: the constant default, confident values first, and k = 30 (as
     # mountain-car and line-car). Chosen on seeds 0-9, checked on 10-19 (docs/RESULTS.md); on one
     # obstacle and on the joystick corridor it does worse than hedger-confident.
-    "hedger-default-k30": {"use_lwa": False, "prefer_confident": True, "k": 30},
+    # The k = 30 learners keep the fixed bandwidth: until commit b413598 leaves of k points
+    # or fewer were never estimated, which with bags of 32 was almost every leaf, so they
+    # were chosen with the bandwidth effectively fixed. With per-leaf bandwidths working,
+    # hedger-default-k30-h5-ranked fell to 9.0 and 8.6 of 10 on seeds 0-9 (docs/RESULTS.md).
+    "hedger-default-k30": {
+        "use_lwa": False,
+        "prefer_confident": True,
+        "k": 30,
+        "auto_bandwidth": False,
+    },
     # The same with the action's distance weighted 3 (as mountain-car weights it): a
     # query's neighbours then come from its own action, not only from the learner's dense
     # phase-two points at the action it keeps taking, whose hull leaves every other action
@@ -94,6 +103,7 @@ LEARNERS: dict[str, dict[str, Any]] = {
         "use_lwa": False,
         "prefer_confident": True,
         "k": 30,
+        "auto_bandwidth": False,
         ACTION_WEIGHT: 3.0,
     },
     # hedger-default-k30 with every heading feature's distance weighted 5: a query's
@@ -105,6 +115,7 @@ LEARNERS: dict[str, dict[str, Any]] = {
         "use_lwa": False,
         "prefer_confident": True,
         "k": 30,
+        "auto_bandwidth": False,
         HEADING_WEIGHT: 5.0,
     },
     # hedger-default-k30-h5 where no action is known: the greedy action is the one LWA
@@ -115,6 +126,7 @@ LEARNERS: dict[str, dict[str, Any]] = {
         "prefer_confident": True,
         "lwa_ranks_unknown": True,
         "k": 30,
+        "auto_bandwidth": False,
         HEADING_WEIGHT: 5.0,
     },
     # hedger-confident with homing's heading weight: the obstacle tasks' learner, and the
