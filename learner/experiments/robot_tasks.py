@@ -132,7 +132,14 @@ LEARNERS: dict[str, dict[str, Any]] = {
     # hedger-confident with homing's heading weight: the obstacle tasks' learner, and the
     # studio's (docs/RESULTS.md). On the joystick corridor the bearing weighted 5 did worse (seed 1:
     # 0 of 5 at 7 of its 10 evaluations, against 5 of 5 at 8 without it).
-    "hedger-confident-h5": {"prefer_confident": True, HEADING_WEIGHT: 5.0},
+    # The fixed bandwidth too: with per-leaf bandwidths estimated on every leaf (commit
+    # b413598) one obstacle fell to 6.8 of 10 after 20 phase-two runs on seeds 0-9, 5.3 with
+    # the radius cross-validation, against 7.7 with the fixed bandwidth (docs/RESULTS.md).
+    "hedger-confident-h5": {
+        "prefer_confident": True,
+        HEADING_WEIGHT: 5.0,
+        "auto_bandwidth": False,
+    },
 }
 """HEDGER variants: overrides of HedgerParams, and two distance weights (4.5.2) over the
 other inputs' 1: ACTION_WEIGHT on the action and HEADING_WEIGHT on the world's heading
