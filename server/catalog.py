@@ -257,6 +257,8 @@ WORLDS: dict[str, WorldSpec] = {
             "epsilon": 0.2,
             "sigma": 0.03,
             "prefer_confident": True,
+            # as the obstacle benches' learner, hedger-confident-h5 (docs/RESULTS.md)
+            "auto_bandwidth": ROBOT_LEARNERS["hedger-confident-h5"]["auto_bandwidth"],
         },
         hedger={
             "reward_bounds": (-1.0, 1.0),
