@@ -10,7 +10,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.optimize import minimize_scalar
 
-from learner.lwr import gaussian_kernel, lwr_predict
+from learner.lwr import gaussian_kernel, lwa_predict, lwr_predict
 from learner.types import FloatArray, IntArray
 
 DEFAULT_BOUNDS = (0.01, 2.0)
@@ -179,8 +179,7 @@ def _predict_with_radius(
     prediction = np.full(len(neighbours.targets), fallback.default)
     if fallback.use_lwa:
         some = inside.any(axis=1)
-        kept = np.where(inside, weights, 0.0)[some]
-        prediction[some] = (kept * neighbours.neighbour_y[some]).sum(axis=1) / kept.sum(axis=1)
+        prediction[some] = lwa_predict(neighbours.neighbour_y[some], weights[some], inside[some])
     enough = np.flatnonzero(inside.all(axis=1))
     if enough.size:
         prediction[enough] = _lwr_at(neighbours, bandwidth, enough)
