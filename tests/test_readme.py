@@ -106,6 +106,7 @@ def test_speed_table_is_the_json() -> None:
         ("obstacles1-confident-h5-held", 10),
         ("obstacles1-confident-h5-40", 10),
         ("obstacles1-confident-h5-seeds10-19", 10),
+        ("obstacles2-confident", 10),
         ("obstacles2-confident-h5", 10),
         ("obstacles2-confident-h5-40", 10),
     ],
