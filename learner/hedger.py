@@ -258,6 +258,12 @@ class Hedger:
     def reset_counters(self) -> None:
         self.predictions = self.confident = 0
 
+    def stored(self) -> tuple[FloatArray, FloatArray]:
+        """The stored points in insertion order, unscaled: (state and action rows (n, dims),
+        their values (n,)); copies."""
+        points = self.tree.points * self.span + self.low
+        return points, self.values[: len(self.tree)].copy()
+
     # ---- Q-value bounds (4.6.4) ---------------------------------------------------------
     def q_bounds(self) -> tuple[float, float]:
         """(Q_min, Q_max) from the reward range, including the terminal value 0."""
