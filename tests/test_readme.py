@@ -151,3 +151,13 @@ def test_ablation_row_is_the_json(name: str, feature: str) -> None:
     ]
     assert len(rows) == 1, rows
     assert f"| {verdicts} ({opening}{p_values}) |" in rows[0]
+
+
+def test_mountain_car_store_table_is_the_json() -> None:
+    found = bench("mountain-car-store")
+    section = RESULTS.split("#### What limits the policy", 1)[1].split("What this shows:", 1)[0]
+    rows = [line for line in section.splitlines() if line.startswith("| ")]
+    for checkpoint in found["checkpoints"]:
+        for name, row in checkpoint["layouts"].items():
+            figure = f"| {interval(row, 'reward', 2)} | "
+            assert any(figure in line for line in rows), (checkpoint["runs"], name, figure)
