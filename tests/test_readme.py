@@ -91,6 +91,7 @@ def test_speed_table_is_the_json() -> None:
     ("name", "starts"),
     [
         ("corridor-demo-confident", 5),
+        ("corridor-policy-confident", 5),
         ("homing-confident", 10),
         ("homing-default", 10),
         ("homing-default-k30", 10),
