@@ -162,3 +162,11 @@ def test_mountain_car_store_table_is_the_json() -> None:
         for name, row in checkpoint["layouts"].items():
             figure = f"| {interval(row, 'reward', 2)} | "
             assert any(figure in line for line in rows), (checkpoint["runs"], name, figure)
+
+
+def test_line_car_store_figures_are_the_json() -> None:
+    both = bench("line-car-store")["summary"]["both_on_track"]
+    readme, results = " ".join(README.split()), " ".join(RESULTS.split())  # across line breaks
+    figure = f"total {both['q_star_mean']:.2f}"
+    assert figure in readme and figure in results
+    assert f"{both['learned_mean']:.2f} with their learned values" in results
