@@ -208,8 +208,11 @@ def print_summary(summary: list[dict[str, Any]], optimum_row: dict[str, float]) 
     )
 
 
-def plot_layouts(summary: list[dict[str, Any]], path: str | Path, title: str) -> None:
-    """Reward and success of each store at the last checkpoint, as PNG bars with intervals."""
+def plot_layouts(
+    summary: list[dict[str, Any]], optimum_row: dict[str, float], path: str | Path, title: str
+) -> None:
+    """Reward and success of each store at the last checkpoint, as PNG bars with intervals,
+    beside value iteration's (dashed)."""
     import matplotlib
 
     matplotlib.use("Agg")  # files only: no display on servers and CI
@@ -226,9 +229,11 @@ def plot_layouts(summary: list[dict[str, Any]], path: str | Path, title: str) ->
         means = [rows[n][measure] for n in names]
         errors = [rows[n][f"{measure}_ci"] for n in names]
         axis.barh(where, means, xerr=errors, color=["tab:gray", "tab:blue"] + ["tab:green"] * 5)
+        axis.axvline(optimum_row[measure], color="black", linestyle="--", label="value iteration")
         axis.set_xlabel(f"{label} after {summary[-1]['runs']} phase-two runs")
         axis.invert_yaxis()
     axes[0].set_yticks(where, names, fontsize=8)
+    axes[0].legend(fontsize=8, loc="lower right")
     save_figure(figure, path, title)
 
 
@@ -273,7 +278,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     print_summary(summary, optimum_row)
     if args.plot:
         title = f"Mountain-car: greedy policies read from stores valued by Q* ({seeds_label(args)})"
-        plot_layouts(summary, args.plot, title)
+        plot_layouts(summary, optimum_row, args.plot, title)
     return {
         "checkpoints": summary,
         "per_seed": per_seed,

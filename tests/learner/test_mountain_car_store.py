@@ -114,3 +114,13 @@ def test_bad_checkpoints_and_workers_are_refused_with_the_fix():
     args = argparse.Namespace(at=[100], seeds=1, first_seed=0, workers=0)
     with pytest.raises(ValueError, match="--workers must be >= 1"):
         store.run(args)
+
+
+def test_the_plot_is_a_png_of_every_store(tmp_path):
+    names = [store.LEARNED, store.LEARNED_EXACT, *store.LAYOUTS]
+    row = {"reward": 0.3, "reward_ci": 0.1, "success": 90.0, "success_ci": 5.0}
+    summary = [{"runs": 500, "layouts": {name: dict(row) for name in names}}]
+    path = tmp_path / "stores.png"
+    store.plot_layouts(summary, {"reward": 0.73, "success": 100.0}, path, "stores")
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert path.stat().st_size > 10_000  # a drawn figure, not an empty canvas
