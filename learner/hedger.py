@@ -584,6 +584,19 @@ class Hedger:
             raise ValueError(f"value must be finite, got {value}")
         self._insert(self.scale(state, action)[0], float(value))
 
+    def add_points(self, points: FloatArray, values: FloatArray) -> None:
+        """Store unscaled (state, action) rows, shape (n, dims), with their values, shape (n,),
+        in order: the inverse of ``stored()``."""
+        rows, given = np.asarray(points, dtype=float), np.asarray(values, dtype=float)
+        if rows.ndim != 2 or rows.shape[1] != self.dims or given.shape != (len(rows),):
+            raise ValueError(
+                f"points of shape {rows.shape} and values of shape {given.shape} do not fit "
+                f"{self.dims} inputs; pass (n, {self.dims}) rows and n values"
+            )
+        states = len(self.state_low)
+        for row, value in zip(rows, given, strict=True):
+            self.add_point(row[:states], row[states:], float(value))
+
     def _smooth(self, near: Neighbourhood, q_new: float) -> None:
         """Algorithm 8 lines 7-8: q_i += alpha * kappa_i * (q_new - q_i), own LWR weights."""
         used = near.mask[0]

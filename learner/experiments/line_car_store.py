@@ -14,6 +14,7 @@ import numpy as np
 
 from learner.experiments.benches import Bench
 from learner.experiments.line_car import LineCarProtocol, evaluate, make_agent, make_hedger
+from learner.experiments.mountain_car_store import learned_states_both_ends
 from learner.experiments.runner import run_learning_episode
 from learner.experiments.seeds import add_seed_arguments, seed_range, seeds_label
 from learner.hedger import Hedger
@@ -115,26 +116,16 @@ def store_with_values(
     """A line-car HEDGER holding exactly these points and values, with like's reward range."""
     store = make_hedger(LineCarEnv(), protocol)
     store.reward_range = like.reward_range
-    for point, value in zip(points, values, strict=True):
-        store.add_point(point[:2], point[2:], float(value))
+    store.add_points(points, values)
     return store
 
 
-def both_ends(points: FloatArray, rng: np.random.Generator) -> FloatArray:
-    """Half the stored states, drawn at random, each with a = -1 and a = +1."""
-    chosen = rng.choice(len(points), size=len(points) // 2, replace=False)
-    states = np.tile(points[chosen, :2], (2, 1))
-    pushes = np.repeat([-1.0, 1.0], len(chosen))
-    return np.column_stack([states, pushes])
-
-
-def run_seed(seed: int, protocol: LineCarProtocol, config: LineCarValueIteration) -> dict:
+def run_seed(seed: int, protocol: LineCarProtocol, optimum: LineCarOptimum) -> dict:
     """The three greedy runs of one seed: learned values, Q* values, both ends with Q*."""
-    optimum = LineCarOptimum(config)
     learned = trained_hedger(seed, protocol)
     points, values = learned.stored()
     exact = store_with_values(points, optimum.action_values(points), learned, protocol)
-    ends = both_ends(points, np.random.default_rng(seed))
+    ends = learned_states_both_ends(points, np.random.default_rng(seed))
     paired = store_with_values(ends, optimum.action_values(ends), learned, protocol)
     found = {
         "seed": seed,
@@ -191,10 +182,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     protocol = LineCarProtocol()
     start = time.perf_counter()
     print(f"line-car stores, {seeds_label(args)}, after {protocol.runs} runs", flush=True)
+    optimum = LineCarOptimum(config)  # solved once; each worker gets the solution
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
-        rows = list(pool.map(run_seed, seeds, [protocol] * len(seeds), [config] * len(seeds)))
+        rows = list(pool.map(run_seed, seeds, [protocol] * len(seeds), [optimum] * len(seeds)))
     summary = summarise(rows)
-    optimum = LineCarOptimum(config)
     start_value = float(optimum.value_at(START_STATE[0], START_STATE[1]))
     print(f"\nV*(1, 0) = {start_value:.3f} (discounted, gamma {config.gamma})")
     for key, label in STORES.items():

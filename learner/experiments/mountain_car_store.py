@@ -16,6 +16,8 @@ from typing import Any
 import numpy as np
 
 from learner.experiments.benches import Bench
+from learner.experiments.evaluation import summarize
+from learner.experiments.fixed_policies import run_on_grid
 from learner.experiments.mountain_car import (
     LEARNERS,
     MountainCarProtocol,
@@ -28,7 +30,6 @@ from learner.experiments.optimal import (
     GreedyPolicy,
     ValueIterationConfig,
     optimal_policy,
-    solve_and_evaluate,
     summary_figures,
 )
 from learner.experiments.runner import run_learning_episode
@@ -119,8 +120,7 @@ def store_with_values(
     reward range (so the Q bounds) of ``like``."""
     store = make_hedger(MountainCarEnv(), protocol, **LEARNERS[learner])
     store.reward_range = like.reward_range
-    for point, value in zip(points, values, strict=True):
-        store.add_point(point[:2], point[2:], float(value))
+    store.add_points(points, values)
     return store
 
 
@@ -150,10 +150,13 @@ def read_layouts(
 
 
 def run_seed(
-    seed: int, checkpoints: list[int], learner: str, grid: int, protocol: MountainCarProtocol
+    seed: int,
+    checkpoints: list[int],
+    learner: str,
+    optimum: GreedyPolicy,
+    protocol: MountainCarProtocol,
 ) -> list[dict[str, Any]]:
     """One seed trained as ``jaql bench mountain-car`` trains it, read at each checkpoint."""
-    _, optimum = optimal_policy("velocity_penalty", ValueIterationConfig(grid=grid))
     training_env, agent = demonstrated_agent(seed, protocol, learner)
     rng = np.random.default_rng(seed)
     done, found = 0, []
@@ -266,14 +269,14 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "phase-two runs; value iteration for Q* ...",
         flush=True,
     )
+    # Solved once here; each worker gets the solution instead of solving it again.
+    _, optimum = optimal_policy("velocity_penalty", ValueIterationConfig(grid=args.grid))
+    optimum_row = summary_figures(summarize(run_on_grid(optimum)))
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         futures = [
-            pool.submit(run_seed, seed, args.at, args.learner, args.grid, protocol)
-            for seed in seeds
+            pool.submit(run_seed, seed, args.at, args.learner, optimum, protocol) for seed in seeds
         ]
         per_seed = [future.result() for future in futures]
-    best = solve_and_evaluate("velocity_penalty", ValueIterationConfig(grid=args.grid))
-    optimum_row = summary_figures(best.summary)
     summary = summarise(per_seed)
     print_summary(summary, optimum_row)
     if args.plot:

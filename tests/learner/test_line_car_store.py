@@ -59,16 +59,20 @@ def test_q_star_pays_the_exit_and_nothing_after_it(optimum):
     assert q[1] == pytest.approx(expected, abs=1e-12)
 
 
-def test_both_ends_pairs_half_the_states_with_each_end():
-    rng = np.random.default_rng(3)
-    points = np.column_stack(
-        [rng.uniform(-1, 1, 101), rng.uniform(-1, 1, 101), rng.uniform(-1, 1, 101)]
+def test_the_batched_dynamics_are_the_simulators(optimum):
+    rng = np.random.default_rng(11)
+    rows = np.column_stack(
+        [rng.uniform(-1, 1, 200), rng.uniform(-1, 1, 200), rng.uniform(-1, 1, 200)]
     )
-    laid = store.both_ends(points, np.random.default_rng(0))
-    half = len(laid) // 2
-    assert len(laid) == 100
-    np.testing.assert_array_equal(laid[:half, :2], laid[half:, :2])
-    assert set(laid[:half, 2]) == {-1.0} and set(laid[half:, 2]) == {1.0}
+    new_p, new_v, reward, left = optimum._step(rows[:, 0], rows[:, 1], rows[:, 2])
+    world = LineCarParams()
+    for i, (p, v, a) in enumerate(rows):
+        moved = step_dynamics(world, np.array([p, v]), float(a))
+        assert reward[i] == pytest.approx(moved.reward, abs=1e-15)
+        assert left[i] == moved.terminated
+        if not moved.terminated:  # a state that left the box is clipped to it
+            np.testing.assert_allclose([new_p[i], new_v[i]], moved.state, atol=1e-15)
+    assert left.any() and not left.all()  # both kinds of step were checked
 
 
 def test_a_store_holds_the_points_and_values_given(optimum):

@@ -82,11 +82,26 @@ def test_a_store_holds_exactly_the_points_and_values_given(learned_points, optim
     np.testing.assert_allclose(points, learned_points, atol=1e-12)
     np.testing.assert_array_equal(stored_values, values)
     assert made.reward_range == like.reward_range
-    # Q* at a row is the reward plus the discounted value of the state the force leads to.
-    expected = optimum.action_values(
-        learned_points[:5, 0], learned_points[:5, 1], learned_points[:5, 2:3]
-    )[:, 0]
-    np.testing.assert_array_equal(values[:5], expected)
+
+
+def test_exact_values_are_the_simulators_step_and_value_iterations_values(learned_points, optimum):
+    # The oracle steps the simulator itself (MountainCarEnv), not the batched dynamics.
+    values = store.exact_values(learned_points[:20], optimum)
+    for (x, v, force), value in zip(learned_points[:20], values, strict=True):
+        env = MountainCarEnv()
+        env.reset(options={"state": (x, v)})
+        (x_next, v_next), reward, reached, _, _ = env.step(np.array([force]))
+        following = 0.0 if reached else optimum.grid.interpolate(optimum.values, x_next, v_next)
+        assert value == pytest.approx(reward + optimum.gamma * float(following), abs=1e-12)
+
+
+def test_add_points_refuses_rows_that_do_not_fit_the_inputs():
+    hedger = make_hedger(MountainCarEnv(), MountainCarProtocol(runs=1))
+    with pytest.raises(ValueError, match=r"pass \(n, 3\) rows and n values"):
+        hedger.add_points(np.zeros((4, 2)), np.zeros(4))
+    with pytest.raises(ValueError, match="do not fit"):
+        hedger.add_points(np.zeros((4, 3)), np.zeros(3))
+    assert len(hedger) == 0  # nothing stored from a refused call
 
 
 @pytest.mark.slow
