@@ -90,6 +90,10 @@ class HedgerParams:
     use_hull: bool = True  # independent variable hull check (4.6.3)
     use_lwa: bool = True  # unsure predictions answered by LWA instead of default_q
     smoothing: bool = True  # region smoothing of the neighbours (algorithm 8 lines 7-8)
+    smoothing_shift: bool = False  # True: smoothing moves each neighbour by kappa_i *
+    # (q_new - q_t), the backup's own change weighted by its kernel, so the region keeps its
+    # shape (ours; False is algorithm 8 line 8, towards q_new, which pulls a neighbourhood
+    # spanning several actions to one value and erases how Q depends on the action)
     auto_bandwidth: bool = True  # per-leaf LOOCV bandwidth (4.7.2)
     bandwidth_cv_radius: bool = False  # True: the LOOCV predicts each left-out point as
     # algorithm 7 would, LWR only where all k neighbours lie inside the kappa radius, else
@@ -574,7 +578,7 @@ class Hedger:
             q_old = self.params.default_q
         q_new = q_old + self.params.alpha * (reward + self.params.gamma * q_next - q_old)
         if self.params.smoothing:
-            self._smooth(near, q_new)
+            self._smooth(near, q_new, q_old)
         self._insert(query[0], q_new)
         return Update(q_new, q_old, q_next)
 
@@ -597,10 +601,16 @@ class Hedger:
         for row, value in zip(rows, given, strict=True):
             self.add_point(row[:states], row[states:], float(value))
 
-    def _smooth(self, near: Neighbourhood, q_new: float) -> None:
-        """Algorithm 8 lines 7-8: q_i += alpha * kappa_i * (q_new - q_i), own LWR weights."""
+    def _smooth(self, near: Neighbourhood, q_new: float, q_old: float) -> None:
+        """Algorithm 8 lines 7-8: q_i += alpha * kappa_i * (q_new - q_i), own LWR weights;
+        with ``smoothing_shift``, q_i += kappa_i * (q_new - q_old) instead."""
         used = near.mask[0]
         indices = near.indices[0][used]
+        if self.params.smoothing_shift:
+            self.values[indices] += near.weights[0][used] * (q_new - q_old)
+            if len(indices):  # a shift can carry a value past every value stored so far
+                self.highest_value = max(self.highest_value, float(self.values[indices].max()))
+            return
         step = self.params.alpha * near.weights[0][used]
         self.values[indices] += step * (q_new - self.values[indices])
 
@@ -609,7 +619,7 @@ class Hedger:
         if index >= len(self.values):
             self.values = np.concatenate([self.values, np.zeros(len(self.values))])
         self.values[index] = value
-        # Smoothing moves values towards new ones, so no stored value ever exceeds this.
+        # Smoothing towards q_new never carries a value past this; a shift updates it itself.
         self.highest_value = max(self.highest_value, value)
         self.insertions_since_bandwidth += 1
         if (

@@ -277,6 +277,25 @@ LEARNERS: dict[str, dict[str, Any]] = {
         "prefer_confident": True,
         "auto_bandwidth": False,
     },
+    # Neighbourhoods of nearby states and a smoothing that keeps their shape (ours; docs/
+    # RESULTS.md, "Read with the action almost out of the distance"). With the action
+    # weighted 3, the neighbours of (s, -1) and (s, +1) are mostly different points from a
+    # wide spread of states, and the difference of their two fits is Q's curvature across
+    # those states more than the force's effect: stores valued exactly by value iteration
+    # read 0.31 (seeds 0-3, 500 runs). Weighted 0.03 they read 0.54. Learning with a small
+    # action weight needs the shift smoothing: algorithm 8's pulls a neighbourhood that
+    # spans the forces to one value and erases the force's effect (seeds 100-103 x 200 runs:
+    # action weight 0.1 without the shift collapsed to 37.5 % success; with it 90.0 % and
+    # reward 0.46, against 96.3 % and 0.04 for "hedger"). The velocity weighted 4 (6 gave
+    # 91.0 % and 0.41; 2 collapsed to 51.0 %). Early phase two is worse: 34 % success at
+    # run 20 on those seeds, against 100 %.
+    "hedger-shift": {
+        "input_weights": (1.0, 4.0, 0.1),
+        "k": 30,
+        "prefer_confident": True,
+        "auto_bandwidth": False,
+        "smoothing_shift": True,
+    },
     # An earlier stop's ablation (jaql bench ablation, 20 runs, then k = 15) found automatic
     # bandwidth worse; rerun on the learner above it finds no difference. This variant keeps
     # that stop's HEDGER (k = 15, the action weighted 3) with the fixed bandwidth (0.15 in

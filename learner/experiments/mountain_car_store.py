@@ -115,10 +115,15 @@ def store_with_values(
     like: Hedger,
     protocol: MountainCarProtocol,
     learner: str,
+    read_weights: tuple[float, ...] | None = None,
 ) -> Hedger:
     """A HEDGER of the learner's settings holding exactly these points and values, with the
-    reward range (so the Q bounds) of ``like``."""
-    store = make_hedger(MountainCarEnv(), protocol, **LEARNERS[learner])
+    reward range (so the Q bounds) of ``like``; ``read_weights``, if given, replace the
+    learner's distance weights on (x, v, a)."""
+    settings = dict(LEARNERS[learner])
+    if read_weights is not None:
+        settings["input_weights"] = read_weights
+    store = make_hedger(MountainCarEnv(), protocol, **settings)
     store.reward_range = like.reward_range
     store.add_points(points, values)
     return store
@@ -135,16 +140,22 @@ def read_layouts(
     optimum: GreedyPolicy,
     learner: str,
     rng: np.random.Generator,
+    read_weights: tuple[float, ...] | None = None,
 ) -> dict[str, dict[str, float]]:
-    """Greedy runs from the 100 grid starts for the learned store and each layout."""
-    points, _ = learned.stored()
-    found = {LEARNED: evaluate(learned, protocol)}
-    exact = store_with_values(points, exact_values(points, optimum), learned, protocol, learner)
-    found[LEARNED_EXACT] = evaluate(exact, protocol)
+    """Greedy runs from the 100 grid starts for the learned store and each layout, every
+    store read with ``read_weights`` if given (else the learner's own)."""
+    points, values = learned.stored()
+
+    def read(rows: FloatArray, row_values: FloatArray) -> dict[str, float]:
+        store = store_with_values(rows, row_values, learned, protocol, learner, read_weights)
+        return evaluate(store, protocol)
+
+    own_read = read_weights is None
+    found = {LEARNED: evaluate(learned, protocol) if own_read else read(points, values)}
+    found[LEARNED_EXACT] = read(points, exact_values(points, optimum))
     for name, layout in LAYOUTS.items():
         laid = layout(points, rng)
-        store = store_with_values(laid, exact_values(laid, optimum), learned, protocol, learner)
-        found[name] = {**evaluate(store, protocol), "points": len(laid)}
+        found[name] = {**read(laid, exact_values(laid, optimum)), "points": len(laid)}
     found[LEARNED]["points"] = found[LEARNED_EXACT]["points"] = len(points)
     return found
 
@@ -155,6 +166,7 @@ def run_seed(
     learner: str,
     optimum: GreedyPolicy,
     protocol: MountainCarProtocol,
+    read_weights: tuple[float, ...] | None = None,
 ) -> list[dict[str, Any]]:
     """One seed trained as ``jaql bench mountain-car`` trains it, read at each checkpoint."""
     training_env, agent = demonstrated_agent(seed, protocol, learner)
@@ -164,7 +176,7 @@ def run_seed(
         while done < checkpoint:
             run_learning_episode(training_env, agent, Phase.TWO, protocol.max_steps)
             done += 1
-        layouts = read_layouts(agent.value_function, protocol, optimum, learner, rng)
+        layouts = read_layouts(agent.value_function, protocol, optimum, learner, rng, read_weights)
         found.append({"runs": checkpoint, "layouts": layouts})
         print_seed_checkpoint(seed, found[-1])
     return found
@@ -253,12 +265,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--grid", type=int, default=301, help="value iteration's points per state variable"
     )
+    parser.add_argument(
+        "--read-weights",
+        type=float,
+        nargs=3,
+        metavar=("X", "V", "A"),
+        help="read every store with these distance weights on (x, v, a) instead of the "
+        "learner's (training keeps the learner's), e.g. --read-weights 1 2 0.03",
+    )
     parser.add_argument("--workers", type=int, default=2, help="processes running seeds")
     parser.add_argument("--plot", metavar="PATH", help="write the last checkpoint as PNG")
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
     check_checkpoints(args.at)
+    read_weights = None if args.read_weights is None else tuple(args.read_weights)
+    if read_weights is not None and not all(math.isfinite(w) and w > 0 for w in read_weights):
+        raise ValueError(
+            f"--read-weights must be three finite numbers > 0, got {args.read_weights}; "
+            "pass e.g. --read-weights 1 2 0.03"
+        )
     seeds = seed_range(args)
     if args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
@@ -274,13 +300,16 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     optimum_row = summary_figures(summarize(run_on_grid(optimum)))
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         futures = [
-            pool.submit(run_seed, seed, args.at, args.learner, optimum, protocol) for seed in seeds
+            pool.submit(run_seed, seed, args.at, args.learner, optimum, protocol, read_weights)
+            for seed in seeds
         ]
         per_seed = [future.result() for future in futures]
     summary = summarise(per_seed)
     print_summary(summary, optimum_row)
     if args.plot:
         title = f"Mountain-car: greedy policies read from stores valued by Q* ({seeds_label(args)})"
+        if read_weights is not None:
+            title += f", read with distance weights {read_weights} on (x, v, a)"
         plot_layouts(summary, optimum_row, args.plot, title)
     return {
         "checkpoints": summary,
@@ -291,6 +320,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             "learner": args.learner,
             "seeds": list(seeds),
             "at": args.at,
+            "read_weights": read_weights,
             "value_iteration": {"grid": args.grid},
             **asdict(protocol),
         },

@@ -168,6 +168,33 @@ def test_region_smoothing_moves_each_neighbour_by_alpha_times_its_own_weight():
     np.testing.assert_array_equal(no_smoothing.values[: len(before)], before)
 
 
+def test_shift_smoothing_moves_each_neighbour_by_its_weight_times_the_backups_change():
+    params = HedgerParams(
+        auto_bandwidth=False, bandwidth=0.3, k=8, reward_bounds=(-5, 5), smoothing_shift=True
+    )
+    hedger = filled(params, linear, n_side=5)
+    before = hedger.values[: len(hedger)].copy()
+    query = np.array([[0.5, 0.5, 0.5]])
+    near = hedger._neighbourhood(query)
+    step = hedger.update(query[0, :2], query[0, 2:], 4.0, [0.5, 0.5], terminal=True)
+    used = near.indices[0][near.mask[0]]
+    distances = np.linalg.norm(hedger.tree.points[used] - query[0], axis=1)
+    weights = gaussian_kernel(distances, 0.3)
+    # By hand: q_old is LWR's exact linear value, q_new = q_old + 0.2 (4 - q_old).
+    q_old = linear(query[0])
+    assert step.q_old == pytest.approx(q_old, abs=1e-8)
+    assert step.q_new == pytest.approx(q_old + 0.2 * (4.0 - q_old), abs=1e-8)
+    expected = before[used] + weights * (step.q_new - step.q_old)
+    np.testing.assert_allclose(hedger.values[used], expected)
+    untouched = np.setdiff1d(np.arange(len(before)), used)
+    np.testing.assert_array_equal(hedger.values[untouched], before[untouched])
+    # Neighbours of equal weight keep their differences: the region keeps its shape.
+    ring = used[np.isclose(weights, weights[distances > 0].max())]
+    assert len(ring) >= 2
+    np.testing.assert_allclose(np.diff(hedger.values[ring]), np.diff(before[ring]), atol=1e-12)
+    assert hedger.highest_value == pytest.approx(max(before.max(), hedger.values[used].max()))
+
+
 def test_save_and_load_predict_exactly_the_same(tmp_path):
     hedger = filled(HedgerParams(reward_bounds=(-5, 5), bandwidth_every=50, k=8), linear, 6)
     hedger.refresh_bandwidths()

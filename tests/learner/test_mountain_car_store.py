@@ -84,6 +84,29 @@ def test_a_store_holds_exactly_the_points_and_values_given(learned_points, optim
     assert made.reward_range == like.reward_range
 
 
+def test_read_weights_change_only_the_distance_weights(learned_points):
+    protocol = MountainCarProtocol(runs=1)
+    like = make_hedger(MountainCarEnv(), protocol, **store.LEARNERS["hedger"])
+    like.observe_reward(-1.0)
+    like.observe_reward(1.0)
+    values = np.random.default_rng(RNG_SEED).uniform(-1.0, 1.0, len(learned_points))
+    like.add_points(learned_points, values)
+    own = like.params.input_weights
+    same = store.store_with_values(learned_points, values, like, protocol, "hedger", own)
+    other = store.store_with_values(
+        learned_points, values, like, protocol, "hedger", (1.0, 2.0, 0.03)
+    )
+    assert other.params.input_weights == (1.0, 2.0, 0.03)
+    assert other.params.k == like.params.k
+    queries = learned_points[:40] + 0.01
+    expected = like.predict(queries[:, :2], queries[:, 2:])
+    # The learner's own weights give its own predictions; other weights other neighbours.
+    np.testing.assert_array_equal(
+        same.predict(queries[:, :2], queries[:, 2:]).values, expected.values
+    )
+    assert not np.array_equal(other.predict(queries[:, :2], queries[:, 2:]).values, expected.values)
+
+
 def test_exact_values_are_the_simulators_step_and_value_iterations_values(learned_points, optimum):
     # The oracle steps the simulator itself (MountainCarEnv), not the batched dynamics.
     values = store.exact_values(learned_points[:20], optimum)
@@ -123,11 +146,14 @@ def test_lwr_over_paired_grid_points_valued_by_q_star_reads_a_near_optimal_polic
 
 
 def test_bad_checkpoints_and_workers_are_refused_with_the_fix():
-    args = argparse.Namespace(at=[100, 50], seeds=1, first_seed=0, workers=1)
+    args = argparse.Namespace(at=[100, 50], seeds=1, first_seed=0, workers=1, read_weights=None)
     with pytest.raises(ValueError, match="--at must be increasing"):
         store.run(args)
-    args = argparse.Namespace(at=[100], seeds=1, first_seed=0, workers=0)
+    args = argparse.Namespace(at=[100], seeds=1, first_seed=0, workers=0, read_weights=None)
     with pytest.raises(ValueError, match="--workers must be >= 1"):
+        store.run(args)
+    args = argparse.Namespace(at=[100], seeds=1, first_seed=0, workers=1, read_weights=[1, 2, 0])
+    with pytest.raises(ValueError, match=r"pass e\.g\. --read-weights 1 2 0\.03"):
         store.run(args)
 
 
