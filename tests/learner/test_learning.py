@@ -43,6 +43,14 @@ def dithering_walker(rng):
 
 LEARNERS = {
     "hedger": lambda: Hedger([0.0], [1.0], [-1.0], [1.0], HedgerParams(k=6, gamma=0.9)),
+    # Mountain-car's hedger-shift: neighbours by state, the shift smoothing.
+    "hedger-shift": lambda: Hedger(
+        [0.0],
+        [1.0],
+        [-1.0],
+        [1.0],
+        HedgerParams(k=6, gamma=0.9, input_weights=(1.0, 0.1), smoothing_shift=True),
+    ),
     "lwa": lambda: LocallyWeightedAverage([0.0], [1.0], [-1.0], [1.0], LwaParams(gamma=0.9)),
     "cmac": lambda: Cmac([0.0], [1.0], [-1.0], [1.0], CmacParams(gamma=0.9)),
     "tabular": lambda: TabularQ([0.0], [1.0], [-1.0], [1.0], TabularParams(gamma=0.9)),
