@@ -29,8 +29,9 @@ def curve_point(name: str, runs: int) -> dict:
 
 
 @pytest.mark.parametrize("runs", [0, 10, 20, 50, 100, 200, 300, 400, 500])
-def test_mountain_car_hedger_table_is_the_json(runs: int) -> None:
-    point = curve_point("mountain-car-hedger", runs)
+@pytest.mark.parametrize("name", ["mountain-car-hedger", "mountain-car-hedger-shift"])
+def test_mountain_car_hedger_table_is_the_json(name: str, runs: int) -> None:
+    point = curve_point(name, runs)
     cells = [
         interval(point, "reward", 2),
         interval(point, "goal_reward", 2),
@@ -154,9 +155,16 @@ def test_ablation_row_is_the_json(name: str, feature: str) -> None:
     assert f"| {verdicts} ({opening}{p_values}) |" in rows[0]
 
 
-def test_mountain_car_store_table_is_the_json() -> None:
-    found = bench("mountain-car-store")
-    section = RESULTS.split("#### What limits the policy", 1)[1].split("What this shows:", 1)[0]
+@pytest.mark.parametrize(
+    ("name", "opening", "closing"),
+    [
+        ("mountain-car-store", "#### What limits the policy", "What this shows:"),
+        ("mountain-car-store-read", "**Read with the action almost out", "- **This corrects"),
+    ],
+)
+def test_mountain_car_store_table_is_the_json(name: str, opening: str, closing: str) -> None:
+    found = bench(name)
+    section = RESULTS.split(opening, 1)[1].split(closing, 1)[0]
     rows = [line for line in section.splitlines() if line.startswith("| ")]
     for checkpoint in found["checkpoints"]:
         for name, row in checkpoint["layouts"].items():

@@ -149,39 +149,37 @@ def test_a_confident_backup_starts_from_lwr_with_the_switch_on_or_off():
     assert steps[1] == steps[0]
 
 
-def test_region_smoothing_moves_each_neighbour_by_alpha_times_its_own_weight():
-    params = HedgerParams(auto_bandwidth=False, bandwidth=0.3, k=8, reward_bounds=(-5, 5))
+SMOOTHED = HedgerParams(auto_bandwidth=False, bandwidth=0.3, k=8, reward_bounds=(-5, 5))
+SMOOTHED_QUERY = np.array([0.5, 0.5, 0.5])
+
+
+def smoothed_once(params: HedgerParams, reward: float):
+    """A grid store after one terminal backup at the cube's centre: the hedger, its values
+    before, the step, the neighbours used, their distances and kernel weights (h = 0.3)."""
     hedger = filled(params, linear, n_side=5)
     before = hedger.values[: len(hedger)].copy()
-    query = np.array([[0.5, 0.5, 0.5]])
-    near = hedger._neighbourhood(query)
-    step = hedger.update(query[0, :2], query[0, 2:], 0.0, [0.5, 0.5], terminal=True)
+    near = hedger._neighbourhood(SMOOTHED_QUERY[np.newaxis])
+    step = hedger.update(SMOOTHED_QUERY[:2], SMOOTHED_QUERY[2:], reward, [0.5, 0.5], True)
     used = near.indices[0][near.mask[0]]
-    distances = np.linalg.norm(hedger.tree.points[used] - query[0], axis=1)
-    weights = gaussian_kernel(distances, 0.3)
+    distances = np.linalg.norm(hedger.tree.points[used] - SMOOTHED_QUERY, axis=1)
+    return hedger, before, step, used, distances, gaussian_kernel(distances, 0.3)
+
+
+def test_region_smoothing_moves_each_neighbour_by_alpha_times_its_own_weight():
+    hedger, before, step, used, _, weights = smoothed_once(SMOOTHED, 0.0)
     expected = before[used] + 0.2 * weights * (step.q_new - before[used])
     np.testing.assert_allclose(hedger.values[used], expected)
     untouched = np.setdiff1d(np.arange(len(before)), used)
     np.testing.assert_array_equal(hedger.values[untouched], before[untouched])
-    no_smoothing = filled(HedgerParams(**{**params.__dict__, "smoothing": False}), linear, 5)
-    no_smoothing.update(query[0, :2], query[0, 2:], 0.0, [0.5, 0.5], terminal=True)
+    no_smoothing, before, *_ = smoothed_once(replace(SMOOTHED, smoothing=False), 0.0)
     np.testing.assert_array_equal(no_smoothing.values[: len(before)], before)
 
 
 def test_shift_smoothing_moves_each_neighbour_by_its_weight_times_the_backups_change():
-    params = HedgerParams(
-        auto_bandwidth=False, bandwidth=0.3, k=8, reward_bounds=(-5, 5), smoothing_shift=True
-    )
-    hedger = filled(params, linear, n_side=5)
-    before = hedger.values[: len(hedger)].copy()
-    query = np.array([[0.5, 0.5, 0.5]])
-    near = hedger._neighbourhood(query)
-    step = hedger.update(query[0, :2], query[0, 2:], 4.0, [0.5, 0.5], terminal=True)
-    used = near.indices[0][near.mask[0]]
-    distances = np.linalg.norm(hedger.tree.points[used] - query[0], axis=1)
-    weights = gaussian_kernel(distances, 0.3)
+    shift = replace(SMOOTHED, smoothing_shift=True)
+    hedger, before, step, used, distances, weights = smoothed_once(shift, 4.0)
     # By hand: q_old is LWR's exact linear value, q_new = q_old + 0.2 (4 - q_old).
-    q_old = linear(query[0])
+    q_old = linear(SMOOTHED_QUERY)
     assert step.q_old == pytest.approx(q_old, abs=1e-8)
     assert step.q_new == pytest.approx(q_old + 0.2 * (4.0 - q_old), abs=1e-8)
     expected = before[used] + weights * (step.q_new - step.q_old)
