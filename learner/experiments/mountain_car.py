@@ -289,8 +289,8 @@ LEARNERS: dict[str, dict[str, Any]] = {
     # reward 0.46, against 96.2 % and 0.04 for "hedger"). The velocity weighted 4 (6 gave
     # 91.0 % and 0.41; 2 collapsed to 51.0 %). Early phase two is worse: 34 % success at
     # run 20 on those seeds, against 100 %. On seeds 0-9 x 500 runs it earns 0.50 at run
-    # 300, then 8 of the 10 seeds collapse: the shift does not contract, and the stored
-    # values climb past any possible return. So it is not the bench's default.
+    # 300, then 8 of the 10 seeds collapse (the stored values climb past any possible
+    # return, but clipping them did not stop it). So it is not the bench's default.
     "hedger-shift": {
         "input_weights": (1.0, 4.0, 0.1),
         "k": 30,
