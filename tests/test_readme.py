@@ -155,6 +155,10 @@ def test_ablation_row_is_the_json(name: str, feature: str) -> None:
     assert f"| {verdicts} ({opening}{p_values}) |" in rows[0]
 
 
+STORE_BENCHES = ("mountain-car-store-read", "mountain-car-store")
+SHIFT = "mountain-car-hedger-shift"
+
+
 @pytest.mark.parametrize(
     ("name", "opening", "closing"),
     [
@@ -167,9 +171,28 @@ def test_mountain_car_store_table_is_the_json(name: str, opening: str, closing: 
     section = RESULTS.split(opening, 1)[1].split(closing, 1)[0]
     rows = [line for line in section.splitlines() if line.startswith("| ")]
     for checkpoint in found["checkpoints"]:
-        for name, row in checkpoint["layouts"].items():
+        for layout, row in checkpoint["layouts"].items():
             figure = f"| {interval(row, 'reward', 2)} | "
-            assert any(figure in line for line in rows), (checkpoint["runs"], name, figure)
+            assert any(figure in line for line in rows), (checkpoint["runs"], layout, figure)
+
+
+def test_store_read_table_sets_each_store_beside_its_own_read() -> None:
+    # The last column repeats mountain-car-store.json's reward for the same store and seeds.
+    read, own = (bench(name)["checkpoints"][-1]["layouts"] for name in STORE_BENCHES)
+    section = RESULTS.split("**Read with the action almost out", 1)[1].split("- **This", 1)[0]
+    rows = [line for line in section.splitlines() if line.startswith("| ")]
+    for layout, row in read.items():
+        matching = [line for line in rows if f"| {interval(row, 'reward', 2)} |" in line]
+        assert len(matching) == 1, layout
+        assert matching[0].endswith(f"| {own[layout]['reward']:.2f} |"), layout
+
+
+def test_hedger_shift_row_is_the_json() -> None:
+    best, last = curve_point(SHIFT, 300), curve_point(SHIFT, 500)
+    row = next(line for line in README.splitlines() if "--learner hedger-shift`" in line)
+    assert f"reward {interval(best, 'reward', 2)} at run 300" in row
+    assert f"{best['success']:.1f} % success and {best['steps']:.1f} steps" in row
+    assert f"({last['reward']:.2f} and {last['success']:.1f} % at run 500)" in row
 
 
 def test_line_car_store_figures_are_the_json() -> None:

@@ -150,8 +150,8 @@ def read_layouts(
         store = store_with_values(rows, row_values, learned, protocol, learner, read_weights)
         return evaluate(store, protocol)
 
-    own_read = read_weights is None
-    found = {LEARNED: evaluate(learned, protocol) if own_read else read(points, values)}
+    # Read with its own weights, the learned store is the learner itself.
+    found = {LEARNED: evaluate(learned, protocol) if read_weights is None else read(points, values)}
     found[LEARNED_EXACT] = read(points, exact_values(points, optimum))
     for name, layout in LAYOUTS.items():
         laid = layout(points, rng)
