@@ -94,6 +94,12 @@ class HedgerParams:
     # (q_new - q_t), the backup's own change weighted by its kernel, so the region keeps its
     # shape (ours; False is algorithm 8 line 8, towards q_new, which pulls a neighbourhood
     # spanning several actions to one value and erases how Q depends on the action)
+    shift_stops_at_target: bool = False  # True (with smoothing_shift): no neighbour is
+    # shifted past the backup's target r + gamma max Q(s', a') (ours). The shift keeps the
+    # differences between forces, so backing up the force taken also lifts the greedy force
+    # next to it: at a state that leads to itself (mountain-car just short of the goal) the
+    # two climb together to gamma d / (1 - gamma) for a difference d, and the car stops short
+    # of the goal for good (docs/RESULTS.md, "What the collapse is")
     auto_bandwidth: bool = True  # per-leaf LOOCV bandwidth (4.7.2)
     bandwidth_cv_radius: bool = False  # True: the LOOCV predicts each left-out point as
     # algorithm 7 would, LWR only where all k neighbours lie inside the kappa radius, else
@@ -138,6 +144,11 @@ class HedgerParams:
             (
                 self.horizon is None or self.horizon >= 1,
                 f"horizon must be >= 1, got {self.horizon}",
+            ),
+            (
+                self.smoothing_shift or not self.shift_stops_at_target,
+                "shift_stops_at_target needs smoothing_shift (it limits the shift): turn "
+                "smoothing_shift on, or shift_stops_at_target off",
             ),
             (
                 self.prefer_confident or not self.lwa_ranks_unknown,
@@ -576,9 +587,10 @@ class Hedger:
         q_old = float(prediction.values[0])
         if self.params.unsure_update_from_default and prediction.source[0] != Source.LWR:
             q_old = self.params.default_q
-        q_new = q_old + self.params.alpha * (reward + self.params.gamma * q_next - q_old)
+        target = reward + self.params.gamma * q_next
+        q_new = q_old + self.params.alpha * (target - q_old)
         if self.params.smoothing:
-            self._smooth(near, q_new, q_old)
+            self._smooth(near, q_new, q_old, target)
         self._insert(query[0], q_new)
         return Update(q_new, q_old, q_next)
 
@@ -601,13 +613,18 @@ class Hedger:
         for row, value in zip(rows, given, strict=True):
             self.add_point(row[:states], row[states:], float(value))
 
-    def _smooth(self, near: Neighbourhood, q_new: float, q_old: float) -> None:
+    def _smooth(self, near: Neighbourhood, q_new: float, q_old: float, target: float) -> None:
         """Algorithm 8 lines 7-8: q_i += alpha * kappa_i * (q_new - q_i), own LWR weights;
-        with ``smoothing_shift``, q_i += kappa_i * (q_new - q_old) instead."""
+        with ``smoothing_shift``, q_i += kappa_i * (q_new - q_old) instead, and with
+        ``shift_stops_at_target`` never past the target from where q_i was."""
         used = near.mask[0]
         indices = near.indices[0][used]
         if self.params.smoothing_shift:
-            self.values[indices] += near.weights[0][used] * (q_new - q_old)
+            old = self.values[indices]
+            shifted = old + near.weights[0][used] * (q_new - q_old)
+            if self.params.shift_stops_at_target:
+                shifted = np.clip(shifted, np.minimum(old, target), np.maximum(old, target))
+            self.values[indices] = shifted
             if len(indices):  # a shift can carry a value past every value stored so far
                 self.highest_value = max(self.highest_value, float(self.values[indices].max()))
             return

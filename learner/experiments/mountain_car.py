@@ -289,14 +289,28 @@ LEARNERS: dict[str, dict[str, Any]] = {
     # reward 0.46, against 96.2 % and 0.04 for "hedger"). The velocity weighted 4 (6 gave
     # 91.0 % and 0.41; 2 collapsed to 51.0 %). Early phase two is worse: 34 % success at
     # run 20 on those seeds, against 100 %. On seeds 0-9 x 500 runs it earns 0.50 at run
-    # 300, then 8 of the 10 seeds collapse (the stored values climb past any possible
-    # return, but clipping them did not stop it). So it is not the bench's default.
+    # 300, then 8 of the 10 seeds collapse: the greedy cars stop just short of the goal,
+    # where the values have climbed past any possible return (hedger-shift-target). So
+    # it is not the bench's default.
     "hedger-shift": {
         "input_weights": (1.0, 4.0, 0.1),
         "k": 30,
         "prefer_confident": True,
         "auto_bandwidth": False,
         "smoothing_shift": True,
+    },
+    # hedger-shift whose shift stops at each backup's target (ours; docs/RESULTS.md, "What
+    # the collapse is"). hedger-shift's collapse is a car stopping just short of the goal,
+    # where a state that leads to itself lifts its values past any return: on seeds 100-103
+    # x 500 runs this holds every seed (82 % success and reward 0.42 at run 500), where
+    # hedger-shift lost seed 100 by run 400. It learns more slowly.
+    "hedger-shift-target": {
+        "input_weights": (1.0, 4.0, 0.1),
+        "k": 30,
+        "prefer_confident": True,
+        "auto_bandwidth": False,
+        "smoothing_shift": True,
+        "shift_stops_at_target": True,
     },
     # An earlier stop's ablation (jaql bench ablation, 20 runs, then k = 15) found automatic
     # bandwidth worse; rerun on the learner above it finds no difference. This variant keeps

@@ -193,6 +193,26 @@ def test_shift_smoothing_moves_each_neighbour_by_its_weight_times_the_backups_ch
     assert hedger.highest_value == pytest.approx(max(before.max(), hedger.values[used].max()))
 
 
+def test_a_shift_that_stops_at_the_target_carries_no_neighbour_past_it():
+    stopping = replace(SMOOTHED, smoothing_shift=True, shift_stops_at_target=True)
+    # The centre's LWR value is 1.25 and a terminal backup's target is its reward: 1.376
+    # lies just above the grid value 1.375, so that neighbour's shift is cut at 1.376.
+    target = 1.376
+    hedger, before, step, used, _, weights = smoothed_once(stopping, target)
+    assert step.q_old == pytest.approx(1.25, abs=1e-8)
+    change = step.q_new - step.q_old
+    after, was = hedger.values[used], before[used]
+    above = was >= target  # already past it in the shift's direction: they stay
+    np.testing.assert_array_equal(after[above], was[above])
+    shifted = was[~above] + weights[~above] * change
+    np.testing.assert_allclose(after[~above], np.minimum(shifted, target))
+    cut = ~above & (was + weights * change > target)
+    assert above.any() and cut.any() and (~above & ~cut).any()
+    np.testing.assert_allclose(after[cut], target)
+    with pytest.raises(ValueError, match="needs smoothing_shift"):
+        HedgerParams(shift_stops_at_target=True)
+
+
 def test_save_and_load_predict_exactly_the_same(tmp_path):
     hedger = filled(HedgerParams(reward_bounds=(-5, 5), bandwidth_every=50, k=8), linear, 6)
     hedger.refresh_bandwidths()
