@@ -4,6 +4,7 @@ formatted (README, issue 4)."""
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -201,3 +202,17 @@ def test_line_car_store_figures_are_the_json() -> None:
     figure = f"total {both['q_star_mean']:.2f}"
     assert figure in readme and figure in results
     assert f"{both['learned_mean']:.2f} with their learned values" in results
+
+
+def github_anchor(heading: str) -> str:
+    """The anchor GitHub gives a heading: lower case, punctuation dropped, spaces to hyphens."""
+    return re.sub(r"[^\w\- ]", "", heading.strip().lower()).replace(" ", "-")
+
+
+def test_every_link_into_the_results_record_lands_on_a_heading_or_an_anchor():
+    targets = {github_anchor(h) for h in re.findall(r"^#+\s+(.*)$", RESULTS, re.MULTILINE)}
+    targets |= set(re.findall(r'<a id="([^"]+)"></a>', RESULTS))
+    links = re.findall(r"docs/RESULTS\.md#([\w-]+)", README)
+    assert len(links) >= 10  # the README's "more" links, one per finding
+    missing = [link for link in links if link not in targets]
+    assert not missing, f"README links to no heading of docs/RESULTS.md: {missing}"
