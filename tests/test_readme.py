@@ -30,7 +30,9 @@ def curve_point(name: str, runs: int) -> dict:
 
 
 @pytest.mark.parametrize("runs", [0, 10, 20, 50, 100, 200, 300, 400, 500])
-@pytest.mark.parametrize("name", ["mountain-car-hedger", "mountain-car-hedger-shift"])
+@pytest.mark.parametrize(
+    "name", ["mountain-car-hedger", "mountain-car-hedger-shift", "mountain-car-hedger-shift-target"]
+)
 def test_mountain_car_hedger_table_is_the_json(name: str, runs: int) -> None:
     point = curve_point(name, runs)
     cells = [
@@ -194,6 +196,15 @@ def test_hedger_shift_row_is_the_json() -> None:
     assert f"reward {interval(best, 'reward', 2)} at run 300" in row
     assert f"{best['success']:.1f} % success and {best['steps']:.1f} steps" in row
     assert f"({last['reward']:.2f} and {last['success']:.1f} % at run 500)" in row
+
+
+def test_hedger_shift_target_row_is_the_json() -> None:
+    last = curve_point(f"{SHIFT}-target", 500)
+    row = next(line for line in README.splitlines() if "--learner hedger-shift-target`" in line)
+    assert f"reward {interval(last, 'reward', 2)} at run 500" in row
+    assert f"{last['success']:.1f} % success and {last['steps']:.1f} steps" in row
+    finals = [seed[-1]["reward"] for seed in bench(f"{SHIFT}-target")["seeds"]]
+    assert f"every seed {min(finals):.2f}-{max(finals):.2f}" in row
 
 
 def test_line_car_store_figures_are_the_json() -> None:

@@ -303,7 +303,8 @@ LEARNERS: dict[str, dict[str, Any]] = {
     # the collapse is"). hedger-shift's collapse is a car stopping just short of the goal,
     # where a state that leads to itself lifts its values past any return: on seeds 100-103
     # x 500 runs this holds every seed (82 % success and reward 0.42 at run 500), where
-    # hedger-shift lost seed 100 by run 400. It learns more slowly.
+    # hedger-shift lost seed 100 by run 400. On seeds 0-9 no seed collapses either (0.39
+    # and 78.3 % at run 500, still climbing), but it learns more slowly than hedger-shift.
     "hedger-shift-target": {
         "input_weights": (1.0, 4.0, 0.1),
         "k": 30,
