@@ -9,6 +9,9 @@ from pathlib import Path
 
 import pytest
 
+from learner.experiments.statistics import mean_ci
+
+MEASURES = ("reward", "steps", "success")
 ROOT = Path(__file__).resolve().parent.parent
 README = (ROOT / "README.md").read_text(encoding="utf-8")
 RESULTS = (ROOT / "docs" / "RESULTS.md").read_text(encoding="utf-8")  # the full record
@@ -205,6 +208,35 @@ def test_hedger_shift_target_row_is_the_json() -> None:
     assert f"{last['success']:.1f} % success and {last['steps']:.1f} steps" in row
     finals = [seed[-1]["reward"] for seed in bench(f"{SHIFT}-target")["seeds"]]
     assert f"every seed {min(finals):.2f}-{max(finals):.2f}" in row
+
+
+LONG_TARGET = ("seeds-0-1", "seeds-2-5")  # hedger-shift-target to 1000 runs, two bench runs
+
+
+def test_hedger_shift_target_at_1000_runs_is_the_json() -> None:
+    finals = []
+    for part in LONG_TARGET:
+        found = bench(f"{SHIFT}-target-1000-{part}")
+        for offset, curve in enumerate(found["seeds"]):
+            at = {point["runs"]: point for point in curve}
+            half, last = at[500], at[1000]
+            seed = found["config"]["first_seed"] + offset
+            cells = [
+                str(seed),
+                f"{half['reward']:.2f}, {half['success']:.0f} %",
+                f"{last['reward']:.2f}",
+                f"{last['steps']:.1f}",
+                f"{last['success']:.0f} % |",
+            ]
+            assert "| " + " | ".join(cells) in RESULTS, seed
+            finals.append(last)
+    reward, steps, success = (mean_ci([p[key] for p in finals]) for key in MEASURES)
+    summary = (
+        f"reward {reward[0]:.2f} ± {reward[1]:.2f}, {steps[0]:.1f} ± {steps[1]:.1f} steps, "
+        f"{success[0]:.1f} ± {success[1]:.1f} %"
+    )
+    assert summary in " ".join(RESULTS.split())
+    assert f"reward {reward[0]:.2f} ± {reward[1]:.2f} at run 1000" in README
 
 
 def test_line_car_store_figures_are_the_json() -> None:

@@ -304,7 +304,8 @@ LEARNERS: dict[str, dict[str, Any]] = {
     # where a state that leads to itself lifts its values past any return: on seeds 100-103
     # x 500 runs this holds every seed (82 % success and reward 0.42 at run 500), where
     # hedger-shift lost seed 100 by run 400. On seeds 0-9 no seed collapses either (0.39
-    # and 78.3 % at run 500, still climbing), but it learns more slowly than hedger-shift.
+    # and 78.3 % at run 500, still climbing; 0.52 and 88.5 % at run 1000 on seeds 0-5),
+    # but it learns more slowly than hedger-shift.
     "hedger-shift-target": {
         "input_weights": (1.0, 4.0, 0.1),
         "k": 30,
