@@ -625,8 +625,8 @@ class Hedger:
             if self.params.shift_stops_at_target:
                 shifted = np.clip(shifted, np.minimum(old, target), np.maximum(old, target))
             self.values[indices] = shifted
-            if len(indices):  # a shift can carry a value past every value stored so far
-                self.highest_value = max(self.highest_value, float(self.values[indices].max()))
+            if len(shifted):  # a shift can carry a value past every value stored so far
+                self.highest_value = max(self.highest_value, float(shifted.max()))
             return
         step = self.params.alpha * near.weights[0][used]
         self.values[indices] += step * (q_new - self.values[indices])

@@ -193,22 +193,26 @@ def test_shift_smoothing_moves_each_neighbour_by_its_weight_times_the_backups_ch
     assert hedger.highest_value == pytest.approx(max(before.max(), hedger.values[used].max()))
 
 
-def test_a_shift_that_stops_at_the_target_carries_no_neighbour_past_it():
+@pytest.mark.parametrize("target", [1.376, 1.124])
+def test_a_shift_that_stops_at_the_target_carries_no_neighbour_past_it(target):
     stopping = replace(SMOOTHED, smoothing_shift=True, shift_stops_at_target=True)
-    # The centre's LWR value is 1.25 and a terminal backup's target is its reward: 1.376
-    # lies just above the grid value 1.375, so that neighbour's shift is cut at 1.376.
-    target = 1.376
+    # The centre's LWR value is 1.25 and a terminal backup's target is its reward. Upwards,
+    # 1.376 lies just above the grid value 1.375; downwards, 1.124 just below 1.125: that
+    # neighbour's shift is cut at the target.
     hedger, before, step, used, _, weights = smoothed_once(stopping, target)
     assert step.q_old == pytest.approx(1.25, abs=1e-8)
     change = step.q_new - step.q_old
+    way = np.sign(change)  # +1 up, -1 down
     after, was = hedger.values[used], before[used]
-    above = was >= target  # already past it in the shift's direction: they stay
-    np.testing.assert_array_equal(after[above], was[above])
-    shifted = was[~above] + weights[~above] * change
-    np.testing.assert_allclose(after[~above], np.minimum(shifted, target))
-    cut = ~above & (was + weights * change > target)
-    assert above.any() and cut.any() and (~above & ~cut).any()
+    past = way * was >= way * target  # already past it in the shift's direction: they stay
+    np.testing.assert_array_equal(after[past], was[past])
+    shifted = was + weights * change
+    cut = ~past & (way * shifted > way * target)
     np.testing.assert_allclose(after[cut], target)
+    moved = ~past & ~cut
+    np.testing.assert_allclose(after[moved], shifted[moved])
+    assert past.any() and cut.any() and moved.any()
+    assert np.isclose(was[cut], target - way * 0.001).all()  # the grid value next to it
     with pytest.raises(ValueError, match="needs smoothing_shift"):
         HedgerParams(shift_stops_at_target=True)
 
