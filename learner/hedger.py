@@ -218,6 +218,24 @@ class Update(NamedTuple):
     q_new: float  # the value stored with the new point
     q_old: float  # the value the update started from: the prediction at (s_t, a_t)
     q_next: float  # the best next-state value (0 if terminal)
+    target: float  # r + gamma q_next, or the lambda-return (bootstrap_value)
+
+
+def bootstrap_value(
+    q_next: float, terminal: bool, next_return: float | None, trace_decay: float
+) -> float:
+    """What a backup's target discounts: max Q(s', a'), 0 at a terminal step, or with the
+    successor's target G' at hand (the reverse cache) (1 - lambda) max Q(s', a') +
+    lambda G' (Peng and Williams' Q(lambda); ours, beyond algorithm 8)."""
+    if not 0 <= trace_decay <= 1:
+        raise ValueError(f"trace_decay must be in [0, 1], got {trace_decay}")
+    if terminal:
+        return 0.0
+    if next_return is None:
+        return q_next
+    if not np.isfinite(next_return):
+        raise ValueError(f"next_return must be finite, got {next_return}")
+    return (1.0 - trace_decay) * q_next + trace_decay * float(next_return)
 
 
 class Hedger:
@@ -573,8 +591,11 @@ class Hedger:
         reward: float,
         next_state: FloatArray,
         terminal: bool,
+        next_return: float | None = None,
+        trace_decay: float = 0.0,
     ) -> Update:
-        """One Q-learning backup: store (s, a) with q_new and smooth its neighbours."""
+        """One Q-learning backup: store (s, a) with q_new and smooth its neighbours. With
+        next_return (the successor's target) the target is a lambda-return (bootstrap_value)."""
         if not np.isfinite(reward):
             raise ValueError(f"reward must be finite, got {reward}")
         self.observe_reward(float(reward))
@@ -587,12 +608,13 @@ class Hedger:
         q_old = float(prediction.values[0])
         if self.params.unsure_update_from_default and prediction.source[0] != Source.LWR:
             q_old = self.params.default_q
-        target = reward + self.params.gamma * q_next
+        bootstrap = bootstrap_value(q_next, terminal, next_return, trace_decay)
+        target = reward + self.params.gamma * bootstrap
         q_new = q_old + self.params.alpha * (target - q_old)
         if self.params.smoothing:
             self._smooth(near, q_new, q_old, target)
         self._insert(query[0], q_new)
-        return Update(q_new, q_old, q_next)
+        return Update(q_new, q_old, q_next, target)
 
     def add_point(self, state: FloatArray, action: FloatArray, value: float) -> None:
         """Store a point with a given value (show-and-tell marks, loaded experience)."""

@@ -4,8 +4,9 @@ Phase one: a supplied policy or a person drives and the learner only watches (5.
 two: the learner drives greedily with epsilon-greedy Gaussian exploration; where its value
 function "does not know" the current state, the supplied policy acts instead (5.4.2). The
 reverse experience cache (5.5.2) stacks experiences and backs them up last-first from every
-non-zero reward and at the end of each episode; show-and-tell marks (5.5.3) put rewarded
-points into the value function before learning.
+non-zero reward and at the end of each episode, optionally with lambda-returns along the
+stack (ours); show-and-tell marks (5.5.3) put rewarded points into the value function before
+learning.
 """
 
 from __future__ import annotations
@@ -36,7 +37,9 @@ class ValueFunction(Protocol):
         reward: float,
         next_state: FloatArray,
         terminal: bool,
-    ) -> Any: ...
+        next_return: float | None = None,
+        trace_decay: float = 0.0,
+    ) -> Any: ...  # with trace_decay > 0 the result needs .target (learner.hedger.Update)
 
     def add_point(self, state: FloatArray, action: FloatArray, value: float) -> None: ...
 
@@ -66,12 +69,31 @@ class JaqlParams:
     sigma: float = 0.03  # [action units] std of the Gaussian added to the greedy action
     reverse_cache: bool = True  # back up experiences last-first (5.5.2)
     fallback: bool = True  # the supplied policy acts where the learner does not know (5.4.2)
+    trace_decay: float = 0.0  # lambda of the reverse cache's lambda-returns (ours; 0 is the
+    # dissertation's one-step backup). Backing up a stack last-first, the experience after
+    # this one has just been backed up, so its target G' is at hand and the target can be
+    # r + gamma ((1 - lambda) max_a Q(s', a) + lambda G') (Peng and Williams' Q(lambda)).
+    # One-step targets take the max over a fitted Q, and at gamma 0.99 an upward error of
+    # 0.01 in that max is worth as much as a whole return along a run: the mountain-car
+    # collapse (docs/RESULTS.md, "What the collapse is") and line-car's values near 0. The
+    # run's own rewards carry most of a lambda-return, so the error counts far less.
 
     def __post_init__(self) -> None:
         if not 0 <= self.epsilon <= 1:
             raise ValueError(f"epsilon must be in [0, 1], got {self.epsilon}")
         if not self.sigma >= 0:  # written so that NaN fails too
             raise ValueError(f"sigma must be a number >= 0 (action units), got {self.sigma}")
+        if not 0 <= self.trace_decay <= 1:
+            raise ValueError(
+                f"trace_decay must be in [0, 1], got {self.trace_decay}; 0 backs up one step "
+                "at a time (the dissertation's), e.g. 0.9 for lambda-returns"
+            )
+        if self.trace_decay > 0 and not self.reverse_cache:
+            raise ValueError(
+                f"trace_decay {self.trace_decay} needs the reverse cache (the lambda-return "
+                "of a step is built from the steps after it): turn reverse_cache on, or set "
+                "trace_decay to 0"
+            )
 
 
 class Experience(NamedTuple):
@@ -82,6 +104,13 @@ class Experience(NamedTuple):
     reward: float
     next_observation: FloatArray
     terminal: bool  # the episode terminated (no bootstrap); truncation is not terminal
+
+
+class Due(NamedTuple):
+    """An experience waiting for its backup."""
+
+    experience: Experience
+    follows: bool  # the experience backed up just before it is its successor in the episode
 
 
 class Decision(NamedTuple):
@@ -103,8 +132,9 @@ class JaqlAgent:
     params: JaqlParams = field(default_factory=JaqlParams)
     supplied_policy: Policy | None = None  # consulted in phase two where the learner is unsure
     cache: list[Experience] = field(default_factory=list)  # the reverse cache's stack
-    backlog: deque[Experience] = field(default_factory=deque)  # due for backup, in order
+    backlog: deque[Due] = field(default_factory=deque)  # due for backup, in order
     backups: int = 0  # experiences learned from so far
+    last_target: float | None = None  # the last backup's target: G' for its predecessor
     last_greedy: tuple[FloatArray, FloatArray, float] | None = None  # (state, action, value)
 
     def __post_init__(self) -> None:
@@ -159,7 +189,7 @@ class JaqlAgent:
     def queue(self, experience: Experience) -> None:
         """Stack one step (or, without the reverse cache, make it due at once)."""
         if not self.params.reverse_cache:
-            self.backlog.append(experience)
+            self.backlog.append(Due(experience, follows=False))
             return
         self.cache.append(experience)
         if experience.reward != 0:
@@ -170,7 +200,10 @@ class JaqlAgent:
         self._release()
 
     def _release(self) -> None:
-        self.backlog.extend(reversed(self.cache))
+        # The stack holds consecutive steps of one episode: newest first, each one after the
+        # first follows the one backed up before it.
+        newest_first = reversed(self.cache)
+        self.backlog.extend(Due(e, follows=i > 0) for i, e in enumerate(newest_first))
         self.cache.clear()
 
     def work(self, deadline: float | None = None) -> int:
@@ -187,10 +220,25 @@ class JaqlAgent:
         """Experiences not yet learned from: on the stack or due."""
         return len(self.cache) + len(self.backlog)
 
-    def _backup(self, e: Experience) -> None:
-        self.value_function.update(
-            e.observation, e.action, e.reward, e.next_observation, e.terminal
-        )
+    def _backup(self, due: Due) -> None:
+        e = due.experience
+        chained = self.params.trace_decay > 0 and due.follows and self.last_target is not None
+        if chained:
+            update = self.value_function.update(
+                e.observation,
+                e.action,
+                e.reward,
+                e.next_observation,
+                e.terminal,
+                next_return=self.last_target,
+                trace_decay=self.params.trace_decay,
+            )
+        else:  # every value function takes the dissertation's one-step backup
+            update = self.value_function.update(
+                e.observation, e.action, e.reward, e.next_observation, e.terminal
+            )
+        if self.params.trace_decay > 0:
+            self.last_target = float(update.target)
         self.backups += 1
 
     # ---- show-and-tell (5.5.3) ----------------------------------------------------------

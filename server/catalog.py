@@ -26,7 +26,7 @@ from learner.experiments.mountain_car import MountainCarProtocol
 from learner.experiments.robot_tasks import HEADING_WEIGHT, distance_weights
 from learner.experiments.robot_tasks import LEARNERS as ROBOT_LEARNERS
 from learner.hedger import Hedger, HedgerParams
-from learner.jaql import ValueFunction
+from learner.jaql import JaqlParams, ValueFunction
 from server.schemas import LearnerInfo, ParameterInfo, Parameters, WorldInfo
 from sim.corridor import CorridorEnv
 from sim.line_car import START_STATE, LineCarEnv
@@ -277,6 +277,14 @@ COMMON = [
     _param("epsilon", "float", 0.2, 0.0, 1.0, "phase two: chance of an exploratory action"),
     _param("sigma", "float", 0.1, 0.0, 10.0, "phase two: exploration noise [action units]"),
     _param("reverse_cache", "bool", True, None, None, "reverse experience cache (5.5.2)"),
+    _param(
+        "trace_decay",
+        "float",
+        0.0,
+        0.0,
+        1.0,
+        "lambda-returns along the reverse cache (ours; 0: one-step backups; needs the cache)",
+    ),
     _param("fallback", "bool", True, None, None, "supplied policy acts where unsure (5.4.2)"),
 ]
 NEIGHBOURS = [
@@ -322,6 +330,7 @@ STUDIO_DEFAULTS = {
     "prefer_confident": False,
     "lwa_ranks_unknown": False,
     "reverse_cache": True,
+    "trace_decay": 0.0,
     "fallback": True,
     "n_obstacles": 1,
     "corridor_length": 10.0,
@@ -333,7 +342,7 @@ STUDIO_DEFAULTS = {
 }
 
 
-ADDED_PARAMETERS = {"prefer_confident": False, "lwa_ranks_unknown": False}
+ADDED_PARAMETERS = {"prefer_confident": False, "lwa_ranks_unknown": False, "trace_decay": 0.0}
 """Parameters newer than some saved sessions, with the value those sessions ran with."""
 
 
@@ -408,9 +417,10 @@ def resolve_parameters(world: str, learner: str, given: Parameters | None) -> Pa
 
 def combination_problem(p: Parameters) -> str | None:
     """Why resolved parameters cannot run together, naming the fix; None if they can. The
-    rule is HedgerParams's own, asked of the switches alone."""
+    rules are HedgerParams's and JaqlParams's own, asked of the switches alone."""
     try:
         HedgerParams(prefer_confident=p.prefer_confident, lwa_ranks_unknown=p.lwa_ranks_unknown)
+        JaqlParams(reverse_cache=p.reverse_cache, trace_decay=p.trace_decay)
     except ValueError as error:
         return str(error)
     return None

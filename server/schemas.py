@@ -65,6 +65,7 @@ class Parameters(Strict):
     prefer_confident: bool | None = None
     lwa_ranks_unknown: bool | None = None
     reverse_cache: bool | None = None
+    trace_decay: Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)] | None = None
     fallback: bool | None = None
     n_obstacles: Annotated[int, Field(ge=0, le=2)] | None = None
     corridor_length: Annotated[float, Field(ge=3, le=20, allow_inf_nan=False)] | None = None

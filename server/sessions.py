@@ -77,6 +77,7 @@ LEARNER_SETTINGS = (
     "prefer_confident",
     "lwa_ranks_unknown",
     "reverse_cache",
+    "trace_decay",
     "corridor_length",
     "corridor_width",
     "n_obstacles",
@@ -270,7 +271,11 @@ class Session:
             self.env.action_space.high,
             self.rng,
             JaqlParams(
-                epsilon=p.epsilon, sigma=p.sigma, reverse_cache=p.reverse_cache, fallback=p.fallback
+                epsilon=p.epsilon,
+                sigma=p.sigma,
+                reverse_cache=p.reverse_cache,
+                fallback=p.fallback,
+                trace_decay=p.trace_decay,
             ),
             supplied_policy=supplied,
         )
@@ -785,6 +790,7 @@ class Session:
                 sigma=updated.sigma,
                 reverse_cache=updated.reverse_cache,
                 fallback=updated.fallback,
+                trace_decay=updated.trace_decay,
             )
             messages: list[Any] = [Event(type="event", kind="parameters", data={})]
             if rebuild:

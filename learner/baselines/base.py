@@ -27,7 +27,14 @@ from learner.action_search import (
     greedy_at_scaled_state,
     greedy_at_scaled_states,
 )
-from learner.hedger import Prediction, Update, _bounds, _rows, check_input_weights
+from learner.hedger import (
+    Prediction,
+    Update,
+    _bounds,
+    _rows,
+    bootstrap_value,
+    check_input_weights,
+)
 from learner.types import FloatArray
 
 
@@ -163,18 +170,23 @@ class Baseline(ABC):
         reward: float,
         next_state: FloatArray,
         terminal: bool,
+        next_return: float | None = None,
+        trace_decay: float = 0.0,
     ) -> Update:
-        """One Q-learning backup at (state, action); no bootstrap on a terminal step."""
+        """One Q-learning backup at (state, action); no bootstrap on a terminal step, and a
+        lambda-return with next_return (as Hedger.update)."""
         if not np.isfinite(reward):
             raise ValueError(f"reward must be finite, got {reward}")
         self.observe_reward(float(reward))
         q_next = 0.0 if terminal else float(self.greedy(next_state).value)
         query = self.scale(state, action)[0]
         q_old = float(self._answer(query[None, :]).values[0])
-        q_new = q_old + self.params.alpha * (float(reward) + self.params.gamma * q_next - q_old)
+        bootstrap = bootstrap_value(q_next, terminal, next_return, trace_decay)
+        target = float(reward) + self.params.gamma * bootstrap
+        q_new = q_old + self.params.alpha * (target - q_old)
         self._learn(query, q_old, q_new)
         self.stored += 1
-        return Update(q_new, q_old, q_next)
+        return Update(q_new, q_old, q_next, target)
 
     def add_point(self, state: FloatArray, action: FloatArray, value: float) -> None:
         """Make the value at (state, action) the given one (show-and-tell marks)."""

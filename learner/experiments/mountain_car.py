@@ -55,6 +55,15 @@ class MountainCarProtocol:
     # steps; 0.3 / 1.0 at 86.0 %, 68.7 steps; 0.5 / 1.0 at 84.5 %, 69.2 steps.
     epsilon: float = 0.3  # exploration probability
     sigma: float = 1.0  # [force units] exploration noise on the greedy action
+    trace_decay: float = 0.0  # lambda of the reverse cache's lambda-returns (ours; 0 is the
+    # dissertation's one-step backups; JaqlParams.trace_decay). Every learner takes it, so a
+    # comparison between approximators stays one of the approximators alone
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.trace_decay <= 1:
+            raise ValueError(
+                f"trace_decay must be in [0, 1], got {self.trace_decay}; e.g. --trace-decay 0.9"
+            )
 
 
 def make_hedger(env: MountainCarEnv, protocol: MountainCarProtocol, **overrides: Any) -> Hedger:
@@ -183,7 +192,9 @@ def demonstrated_agent(
         env.action_space.low,
         env.action_space.high,
         rng,
-        JaqlParams(epsilon=protocol.epsilon, sigma=protocol.sigma),
+        JaqlParams(
+            epsilon=protocol.epsilon, sigma=protocol.sigma, trace_decay=protocol.trace_decay
+        ),
     )
     demonstrate(training_env, agent, protocol, seed)
     return training_env, agent
@@ -341,6 +352,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--sigma", type=float, default=defaults.sigma, help="exploration noise [force units]"
     )
     parser.add_argument(
+        "--trace-decay",
+        type=float,
+        default=defaults.trace_decay,
+        help="lambda of the reverse cache's lambda-returns (ours; 0, the default, backs up "
+        "one step at a time as the dissertation does)",
+    )
+    parser.add_argument(
         "--evaluation-workers",
         type=int,
         default=0,
@@ -386,10 +404,13 @@ def run(args: argparse.Namespace) -> dict:
             "give --evaluation-workers >= 0, and with it --workers 1 (the seeds then run "
             "one after another in this process)"
         )
-    protocol = MountainCarProtocol(runs=args.runs, epsilon=args.epsilon, sigma=args.sigma)
+    protocol = MountainCarProtocol(
+        runs=args.runs, epsilon=args.epsilon, sigma=args.sigma, trace_decay=args.trace_decay
+    )
     start = time.perf_counter()
     print(
-        f"mountain-car, {args.learner}, {args.seeds} seed(s) x {args.runs} phase-two runs",
+        f"mountain-car, {args.learner}, {args.seeds} seed(s) x {args.runs} phase-two runs, "
+        f"trace decay {protocol.trace_decay}",
         flush=True,
     )
     results = run_all_seeds(args, protocol)

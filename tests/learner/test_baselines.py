@@ -50,13 +50,25 @@ def test_tabular_update_is_the_hand_computed_q_learning_backup():
     table.add_point([0.75], [0.75], 3.0)  # Q[s1, a1] = 3, the max at s1
     first = table.update([0.25], [0.25], 1.0, [0.75], terminal=False)
     # target = 1 + 0.99 * 3 = 3.97; q_new = 0 + 0.5 * 3.97
-    assert first == pytest.approx((1.985, 0.0, 3.0))
+    assert first == pytest.approx((1.985, 0.0, 3.0, 3.97))
     second = table.update([0.1], [0.4], 1.0, [0.9], terminal=False)  # the same cells
     assert second.q_new == pytest.approx(1.985 + 0.5 * (3.97 - 1.985))
     terminal = table.update([0.75], [0.75], -1.0, [0.25], terminal=True)
-    assert terminal == pytest.approx((3.0 + 0.5 * (-1.0 - 3.0), 3.0, 0.0))
+    assert terminal == pytest.approx((3.0 + 0.5 * (-1.0 - 3.0), 3.0, 0.0, -1.0))
     np.testing.assert_allclose(table.q, [[second.q_new, 0.0], [1.0, terminal.q_new]])
     assert len(table) == 5 and table.visited_cells == 3
+
+
+def test_tabular_lambda_return_mixes_the_max_with_the_successors_target():
+    table = TabularQ(*UNIT_1D, TabularParams(state_buckets=2, action_buckets=2, alpha=0.5))
+    table.add_point([0.75], [0.75], 3.0)  # max Q(s1, .) = 3
+    mixed = table.update([0.25], [0.25], 1.0, [0.75], False, next_return=-2.0, trace_decay=0.25)
+    # target = 1 + 0.99 * (0.75 * 3 + 0.25 * -2) = 1 + 0.99 * 1.75 = 2.7325
+    assert mixed == pytest.approx((0.5 * 2.7325, 0.0, 3.0, 2.7325))
+    ended = table.update([0.25], [0.75], 1.0, [0.75], True, next_return=-2.0, trace_decay=0.25)
+    assert ended.target == 1.0  # a terminal step has no successor to mix in
+    with pytest.raises(ValueError, match="trace_decay must be in"):
+        table.update([0.25], [0.25], 1.0, [0.75], False, next_return=0.0, trace_decay=1.5)
 
 
 def test_tabular_bucket_edges():
@@ -204,7 +216,7 @@ def test_lwa_update_stores_the_backup_and_smooths_the_neighbour():
     found = lwa.update([0.6], [0.5], 4.0, [0.6], terminal=True)
     q_old = 2.0  # the average of the one stored point
     q_new = q_old + 0.5 * (4.0 - q_old)
-    assert found == pytest.approx((q_new, q_old, 0.0))
+    assert found == pytest.approx((q_new, q_old, 0.0, 4.0))
     weight = np.exp(-((0.1 / 0.2) ** 2))
     np.testing.assert_allclose(lwa.values[:2], [2.0 + 0.5 * weight * (q_new - 2.0), q_new])
     assert len(lwa) == 2

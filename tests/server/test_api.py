@@ -91,6 +91,22 @@ def test_homing_takes_its_own_learner_unless_the_person_chose(client, new_sessio
     assert (plain["prefer_confident"], plain["lwa_ranks_unknown"]) == (False, False)
 
 
+def test_lambda_returns_reach_the_sessions_agent_and_need_the_reverse_cache(client, new_session):
+    car = new_session("mountain-car", trace_decay=0.9)
+    assert car["parameters"]["trace_decay"] == 0.9
+    assert store_of(client).get(car["id"]).agent.params.trace_decay == 0.9
+    assert new_session("line-car")["parameters"]["trace_decay"] == 0.0  # the dissertation's
+    body = {"world": "line-car", "parameters": {"trace_decay": 0.5, "reverse_cache": False}}
+    refused = client.post("/api/sessions", json=body)
+    assert refused.status_code == 422
+    assert "turn reverse_cache on, or set trace_decay to 0" in refused.json()["detail"]
+    url = f"/api/sessions/{car['id']}/parameters"
+    changed = client.put(url, json={"parameters": {"trace_decay": 0.5}})
+    assert changed.status_code == 200
+    assert store_of(client).get(car["id"]).agent.params.trace_decay == 0.5
+    assert client.put(url, json={"parameters": {"trace_decay": 1.5}}).status_code == 422
+
+
 def test_lwa_ranks_unknown_without_prefer_confident_is_refused_naming_the_fix(client, new_session):
     body = {
         "world": "obstacles",

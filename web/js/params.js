@@ -25,6 +25,7 @@ export const FIELDS = [
   { name: "prefer_confident", label: "confident values first", kind: "bool" },
   { name: "lwa_ranks_unknown", label: "LWA ranks unknown actions", kind: "bool" },
   { name: "reverse_cache", label: "reverse cache", kind: "bool" },
+  { name: "trace_decay", label: "lambda (cache returns)", kind: "float", min: 0, max: 1 },
   { name: "fallback", label: "supplied-policy fallback", kind: "bool" },
   { name: "human_rewards_only", label: "human rewards only", kind: "bool" },
 ];
