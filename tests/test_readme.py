@@ -34,7 +34,13 @@ def curve_point(name: str, runs: int) -> dict:
 
 @pytest.mark.parametrize("runs", [0, 10, 20, 50, 100, 200, 300, 400, 500])
 @pytest.mark.parametrize(
-    "name", ["mountain-car-hedger", "mountain-car-hedger-shift", "mountain-car-hedger-shift-target"]
+    "name",
+    [
+        "mountain-car-hedger",
+        "mountain-car-hedger-shift",
+        "mountain-car-hedger-shift-target",
+        "mountain-car-hedger-shift-target-lambda",
+    ],
 )
 def test_mountain_car_hedger_table_is_the_json(name: str, runs: int) -> None:
     point = curve_point(name, runs)
@@ -208,6 +214,18 @@ def test_hedger_shift_target_row_is_the_json() -> None:
     assert f"{last['success']:.1f} % success and {last['steps']:.1f} steps" in row
     finals = [seed[-1]["reward"] for seed in bench(f"{SHIFT}-target")["seeds"]]
     assert f"every seed {min(finals):.2f}-{max(finals):.2f}" in row
+
+
+def test_lambda_return_row_is_the_json() -> None:
+    name = f"{SHIFT}-target-lambda"
+    assert bench(name)["config"]["trace_decay"] == 0.9
+    last = curve_point(name, 500)
+    row = next(line for line in README.splitlines() if "--trace-decay 0.9`" in line)
+    assert f"{last['success']:.1f} % success, reward {interval(last, 'reward', 2)}" in row
+    assert f"{last['steps']:.1f} steps at run 500" in row
+    finals = [seed[-1]["reward"] for seed in bench(name)["seeds"]]
+    assert f"every seed {min(finals):.2f}-{max(finals):.2f}" in row
+    assert f"(every seed {min(finals):.2f}-{max(finals):.2f})" in RESULTS
 
 
 LONG_TARGET = ("seeds-0-1", "seeds-2-5")  # hedger-shift-target to 1000 runs, two bench runs

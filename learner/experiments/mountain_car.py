@@ -420,7 +420,9 @@ def run(args: argparse.Namespace) -> dict:
     summary = curve_summary(curves)
     print_curve(summary, "table 7.2 JAQL after 500 runs: reward 0.46, steps 70.87, 95.33 %")
     if args.plot:
-        plot_curves(summary, args.plot, f"Mountain-car, {args.learner} ({seeds_label(args)})")
+        traced = f", lambda {protocol.trace_decay:g}" if protocol.trace_decay else ""
+        title = f"Mountain-car, {args.learner}{traced} ({seeds_label(args)})"
+        plot_curves(summary, args.plot, title)
     return {
         "curve": summary,
         "final": summary[-1],
