@@ -75,8 +75,9 @@ class JaqlParams:
     # r + gamma ((1 - lambda) max_a Q(s', a) + lambda G') (Peng and Williams' Q(lambda)).
     # One-step targets take the max over a fitted Q, and at gamma 0.99 an upward error of
     # 0.01 in that max is worth as much as a whole return along a run: the mountain-car
-    # collapse (docs/RESULTS.md, "What the collapse is") and line-car's values near 0. The
-    # run's own rewards carry most of a lambda-return, so the error counts far less.
+    # collapse (docs/RESULTS.md, "What the collapse is") and line-car's values near 0. In a
+    # lambda-return the max weighs 1 - lambda, and the error settles at gamma (1 - lambda)
+    # b / (1 - gamma) instead of gamma b / (1 - gamma): a tenth for lambda 0.9.
 
     def __post_init__(self) -> None:
         if not 0 <= self.epsilon <= 1:

@@ -40,6 +40,7 @@ def curve_point(name: str, runs: int) -> dict:
         "mountain-car-hedger-shift",
         "mountain-car-hedger-shift-target",
         "mountain-car-hedger-shift-target-lambda",
+        "mountain-car-hedger-lambda",
     ],
 )
 def test_mountain_car_hedger_table_is_the_json(name: str, runs: int) -> None:
@@ -226,6 +227,29 @@ def test_lambda_return_row_is_the_json() -> None:
     finals = [seed[-1]["reward"] for seed in bench(name)["seeds"]]
     assert f"every seed {min(finals):.2f}-{max(finals):.2f}" in row
     assert f"(every seed {min(finals):.2f}-{max(finals):.2f})" in RESULTS
+
+
+def test_plain_hedger_lambda_row_is_the_json() -> None:
+    last = curve_point("mountain-car-hedger-lambda", 500)
+    first = curve_point("mountain-car-hedger-lambda", 0)
+    row = next(line for line in README.splitlines() if "--learner hedger --trace-decay" in line)
+    assert f"{last['success']:.1f} % success, {last['steps']:.1f} steps" in row
+    assert f"reward {interval(last, 'reward', 2)} at run 500" in row
+    assert f"({first['success']:.1f} % and {first['steps']:.1f} steps already" in row
+
+
+def test_lambda_figure_7_7_is_the_compare_of_the_two_jsons() -> None:
+    from learner.experiments.compare import compare
+
+    rows = compare(
+        bench("mountain-car-hedger-lambda"), bench("mountain-car-lwa-lambda"), [10, 20], ("h", "l")
+    )
+    p = {(r["runs"], r["metric"]): r["p"] for r in rows}
+    assert max(p[(runs, m)] for runs in (10, 20) for m in ("steps", "success")) <= 0.025
+    assert min(p[(10, "reward")], p[(20, "reward")]) > 0.05  # not better in reward
+    text = " ".join(RESULTS.split())
+    assert f"steps (p = {p[(10, 'steps')]:.4f} and {p[(20, 'steps')]:.4f})" in text
+    assert f"success (p = {p[(10, 'success')]:.3f} and {p[(20, 'success')]:.3f})" in text
 
 
 LONG_TARGET = ("seeds-0-1", "seeds-2-5")  # hedger-shift-target to 1000 runs, two bench runs
