@@ -229,6 +229,19 @@ def test_lambda_return_row_is_the_json() -> None:
     assert f"(every seed {min(finals):.2f}-{max(finals):.2f})" in RESULTS
 
 
+def test_lambda_meets_every_target_at_the_runs_the_readme_names() -> None:
+    at = {p["runs"]: p for p in bench(f"{SHIFT}-target-lambda")["curve"]}
+
+    def meets(point: dict) -> bool:  # issue 4's figure 1: >= 95 %, <= 71 steps, >= 0.46
+        return point["success"] >= 95 and point["steps"] <= 71 and point["reward"] >= 0.46
+
+    assert [runs for runs, point in at.items() if meets(point)] == [100, 130, 140, 150, 180]
+    row = next(line for line in README.splitlines() if "--trace-decay 0.9`" in line)
+    best = at[150]
+    assert "All three of the issue's figures at runs 100, 130-150 and 180" in row
+    assert f"{best['success']:.1f} %, {best['steps']:.1f} steps, reward {best['reward']:.2f}" in row
+
+
 def test_plain_hedger_lambda_row_is_the_json() -> None:
     last = curve_point("mountain-car-hedger-lambda", 500)
     first = curve_point("mountain-car-hedger-lambda", 0)

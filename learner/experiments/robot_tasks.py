@@ -172,8 +172,13 @@ class RobotProtocol:
     alpha: float = 0.2
     epsilon: float = 0.2  # exploration probability (7.3, 7.4)
     sigma: float = 0.03  # [action units] exploration noise: 7.3's variance 0.001, 7.4's 0.03
+    trace_decay: float = 0.0  # lambda-returns along the reverse cache (ours; JaqlParams)
 
     def __post_init__(self) -> None:
+        if not 0 <= self.trace_decay <= 1:
+            raise ValueError(
+                f"trace_decay must be in [0, 1], got {self.trace_decay}; e.g. --trace-decay 0.9"
+            )
         if self.task not in ("corridor", "obstacles"):
             raise ValueError(f"task must be 'corridor' or 'obstacles', got {self.task!r}")
         if self.phase_one not in PHASE_ONE_DRIVERS:
@@ -319,7 +324,9 @@ def make_agent(setup: Setup, hedger: Hedger, protocol: RobotProtocol, seed: int)
         actions.low,
         actions.high,
         np.random.default_rng(seed),
-        JaqlParams(epsilon=protocol.epsilon, sigma=protocol.sigma),
+        JaqlParams(
+            epsilon=protocol.epsilon, sigma=protocol.sigma, trace_decay=protocol.trace_decay
+        ),
         supplied_policy=setup.supplied_policy,
     )
 
@@ -505,6 +512,12 @@ def add_common_arguments(parser: argparse.ArgumentParser, runs: int) -> None:
     )
     parser.add_argument("--workers", type=int, default=2, help="processes running seeds")
     parser.add_argument("--plot", metavar="PATH", help="write the learning curve as PNG")
+    parser.add_argument(
+        "--trace-decay",
+        type=float,
+        default=RobotProtocol.trace_decay,
+        help="lambda of the reverse cache's lambda-returns (ours; 0 backs up one step)",
+    )
 
 
 def add_corridor_arguments(parser: argparse.ArgumentParser) -> None:
@@ -530,6 +543,7 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
         "runs": args.runs,
         "evaluate_every": args.evaluate_every,
         "learner": args.learner,
+        "trace_decay": args.trace_decay,
     }
     if args.demonstrations is not None:
         overrides["demonstrations"] = args.demonstrations
