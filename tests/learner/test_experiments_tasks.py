@@ -350,3 +350,23 @@ def test_line_car_first_seed_runs_that_seed_alone(tmp_path):
     protocol = LineCarProtocol(runs=3, evaluate_every=3)
     assert figures["final_rewards"] == [run_seed(2, protocol)[-1]["reward"]]
     assert figures["final_rewards"] != [run_seed(0, protocol)[-1]["reward"]]
+
+
+def test_trace_decay_reaches_the_robot_agent_and_bad_values_are_refused():
+    protocol = obstacles_protocol(0, trace_decay=0.9)
+    setup = obstacles_setup(0, protocol)
+    agent = make_agent(setup, make_hedger(setup, protocol), protocol, 0)
+    assert agent.params.trace_decay == 0.9
+    with pytest.raises(ValueError, match=r"trace_decay must be in \[0, 1\], got 1\.5"):
+        obstacles_protocol(0, trace_decay=1.5)
+
+
+def test_mountain_car_trace_decay_reaches_the_json_and_bad_values_name_the_option(tmp_path, capsys):
+    path = tmp_path / "car.json"
+    argv = ["bench", "mountain-car", "--runs", "1", "--seeds", "1", "--workers", "1"]
+    assert main([*argv, "--trace-decay", "0.5", "--json", str(path)]) == 0
+    assert json.loads(path.read_text())["config"]["trace_decay"] == 0.5
+    assert main([*argv, "--trace-decay", "-0.1"]) == 2
+    assert (
+        "trace_decay must be in [0, 1], got -0.1; e.g. --trace-decay 0.9" in capsys.readouterr().err
+    )
