@@ -221,7 +221,9 @@ def test_lambda_return_row_is_the_json() -> None:
     name = f"{SHIFT}-target-lambda"
     assert bench(name)["config"]["trace_decay"] == 0.9
     last = curve_point(name, 500)
-    row = next(line for line in README.splitlines() if "--trace-decay 0.9`" in line)
+    row = next(
+        line for line in README.splitlines() if "hedger-shift-target --trace-decay 0.9`" in line
+    )
     assert f"{last['success']:.1f} % success, reward {interval(last, 'reward', 2)}" in row
     assert f"{last['steps']:.1f} steps at run 500" in row
     finals = [seed[-1]["reward"] for seed in bench(name)["seeds"]]
@@ -236,7 +238,9 @@ def test_lambda_meets_every_target_at_the_runs_the_readme_names() -> None:
         return point["success"] >= 95 and point["steps"] <= 71 and point["reward"] >= 0.46
 
     assert [runs for runs, point in at.items() if meets(point)] == [100, 130, 140, 150, 180]
-    row = next(line for line in README.splitlines() if "--trace-decay 0.9`" in line)
+    row = next(
+        line for line in README.splitlines() if "hedger-shift-target --trace-decay 0.9`" in line
+    )
     best = at[150]
     assert "All three of the issue's figures at runs 100, 130-150 and 180" in row
     assert f"{best['success']:.1f} %, {best['steps']:.1f} steps, reward {best['reward']:.2f}" in row
