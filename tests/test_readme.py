@@ -246,6 +246,22 @@ def test_lambda_meets_every_target_at_the_runs_the_readme_names() -> None:
     assert f"{best['success']:.1f} %, {best['steps']:.1f} steps, reward {best['reward']:.2f}" in row
 
 
+def test_explore_less_row_is_the_json() -> None:
+    name = f"{SHIFT}-target-lambda-explore-less"
+    config = bench(name)["config"]
+    assert (config["epsilon"], config["sigma"], config["trace_decay"]) == (0.1, 0.5, 0.9)
+    last = curve_point(name, 500)
+    row = next(line for line in README.splitlines() if "--epsilon 0.1 --sigma 0.5`" in line)
+    expected = f"{last['success']:.1f} % success, {last['steps']:.1f} steps, reward "
+    assert expected + f"{interval(last, 'reward', 2)} at run 500" in row
+    at = {p["runs"]: p for p in bench(name)["curve"]}
+    met = [
+        r for r, p in at.items() if p["success"] >= 95 and p["steps"] <= 71 and p["reward"] >= 0.46
+    ]
+    assert met == [130, *range(180, 261, 10), 300]
+    assert "hold at runs 130, 180-260 and 300" in " ".join(RESULTS.split())
+
+
 def test_plain_hedger_lambda_row_is_the_json() -> None:
     last = curve_point("mountain-car-hedger-lambda", 500)
     first = curve_point("mountain-car-hedger-lambda", 0)
