@@ -34,6 +34,7 @@ from learner.kdtree import KDTree
 from learner.local_fit import hull_and_fit_few, hull_and_fit_one
 from learner.lwr import lwa_predict, lwr_predict
 from learner.neighbour_pool import PooledNeighbours, PooledSearch
+from learner.returns import bootstrap_value
 from learner.types import BoolArray, FloatArray, IntArray
 
 FEW_QUERIES = 150  # up to this many confident queries, small LAPACK QRs beat the batched
@@ -219,23 +220,6 @@ class Update(NamedTuple):
     q_old: float  # the value the update started from: the prediction at (s_t, a_t)
     q_next: float  # the best next-state value (0 if terminal)
     target: float  # r + gamma q_next, or the lambda-return (bootstrap_value)
-
-
-def bootstrap_value(
-    q_next: float, terminal: bool, next_return: float | None, trace_decay: float
-) -> float:
-    """What a backup's target discounts: max Q(s', a'), 0 at a terminal step, or with the
-    successor's target G' at hand (the reverse cache) (1 - lambda) max Q(s', a') +
-    lambda G' (Peng and Williams' Q(lambda); ours, beyond algorithm 8)."""
-    if not 0 <= trace_decay <= 1:
-        raise ValueError(f"trace_decay must be in [0, 1], got {trace_decay}")
-    if terminal:
-        return 0.0
-    if next_return is None:
-        return q_next
-    if not np.isfinite(next_return):
-        raise ValueError(f"next_return must be finite, got {next_return}")
-    return (1.0 - trace_decay) * q_next + trace_decay * float(next_return)
 
 
 class Hedger:

@@ -20,6 +20,7 @@ from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
+from learner.returns import check_trace_decay
 from learner.types import FloatArray
 
 
@@ -84,11 +85,7 @@ class JaqlParams:
             raise ValueError(f"epsilon must be in [0, 1], got {self.epsilon}")
         if not self.sigma >= 0:  # written so that NaN fails too
             raise ValueError(f"sigma must be a number >= 0 (action units), got {self.sigma}")
-        if not 0 <= self.trace_decay <= 1:
-            raise ValueError(
-                f"trace_decay must be in [0, 1], got {self.trace_decay}; 0 backs up one step "
-                "at a time (the dissertation's), e.g. 0.9 for lambda-returns"
-            )
+        check_trace_decay(self.trace_decay)
         if self.trace_decay > 0 and not self.reverse_cache:
             raise ValueError(
                 f"trace_decay {self.trace_decay} needs the reverse cache (the lambda-return "
@@ -223,23 +220,17 @@ class JaqlAgent:
 
     def _backup(self, due: Due) -> None:
         e = due.experience
-        chained = self.params.trace_decay > 0 and due.follows and self.last_target is not None
-        if chained:
-            update = self.value_function.update(
-                e.observation,
-                e.action,
-                e.reward,
-                e.next_observation,
-                e.terminal,
-                next_return=self.last_target,
-                trace_decay=self.params.trace_decay,
-            )
-        else:  # every value function takes the dissertation's one-step backup
-            update = self.value_function.update(
-                e.observation, e.action, e.reward, e.next_observation, e.terminal
-            )
-        if self.params.trace_decay > 0:
-            self.last_target = float(update.target)
+        tracing = self.params.trace_decay > 0
+        # Empty: the dissertation's one-step backup, which every value function takes.
+        chain: dict[str, float] = {}
+        if tracing and due.follows and self.last_target is not None:
+            chain = {"next_return": self.last_target, "trace_decay": self.params.trace_decay}
+        update = self.value_function.update(
+            e.observation, e.action, e.reward, e.next_observation, e.terminal, **chain
+        )
+        # Kept only while tracing: a target left from before trace_decay was turned off and
+        # on again must not be chained to.
+        self.last_target = float(update.target) if tracing else None
         self.backups += 1
 
     # ---- show-and-tell (5.5.3) ----------------------------------------------------------

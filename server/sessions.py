@@ -87,6 +87,17 @@ IDLE = "idle"  # nobody acts: a robot whose deadman holds it still
 SAFE = "safe"  # the learner overran the step: the supplied policy's action, or stop
 
 
+def jaql_params(p: Parameters) -> JaqlParams:
+    """The agent's settings among a session's parameters."""
+    return JaqlParams(
+        epsilon=p.epsilon,
+        sigma=p.sigma,
+        reverse_cache=p.reverse_cache,
+        fallback=p.fallback,
+        trace_decay=p.trace_decay,
+    )
+
+
 class SessionError(ValueError):
     """A request the session cannot carry out; the message says why and what to do."""
 
@@ -270,13 +281,7 @@ class Session:
             self.env.action_space.low,
             self.env.action_space.high,
             self.rng,
-            JaqlParams(
-                epsilon=p.epsilon,
-                sigma=p.sigma,
-                reverse_cache=p.reverse_cache,
-                fallback=p.fallback,
-                trace_decay=p.trace_decay,
-            ),
+            jaql_params(p),
             supplied_policy=supplied,
         )
         self.demonstrator = None
@@ -785,13 +790,7 @@ class Session:
             )
             self.parameters = updated
             self._record({"kind": "parameters", "parameters": updated.model_dump()})
-            self.agent.params = JaqlParams(
-                epsilon=updated.epsilon,
-                sigma=updated.sigma,
-                reverse_cache=updated.reverse_cache,
-                fallback=updated.fallback,
-                trace_decay=updated.trace_decay,
-            )
+            self.agent.params = jaql_params(updated)
             messages: list[Any] = [Event(type="event", kind="parameters", data={})]
             if rebuild:
                 messages += self.rebuild(world_changed=True)

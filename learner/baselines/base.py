@@ -27,14 +27,8 @@ from learner.action_search import (
     greedy_at_scaled_state,
     greedy_at_scaled_states,
 )
-from learner.hedger import (
-    Prediction,
-    Update,
-    _bounds,
-    _rows,
-    bootstrap_value,
-    check_input_weights,
-)
+from learner.hedger import Prediction, Update, _bounds, _rows, check_input_weights
+from learner.returns import bootstrap_value
 from learner.types import FloatArray
 
 

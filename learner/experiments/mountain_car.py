@@ -29,6 +29,7 @@ from learner.experiments.seeds import add_seed_arguments, seed_range, seeds_labe
 from learner.experiments.statistics import curve_summary, plot_curves, print_curve
 from learner.hedger import Hedger, HedgerParams
 from learner.jaql import JaqlAgent, JaqlParams, Phase, ValueFunction
+from learner.returns import check_trace_decay
 from sim.mountain_car import (
     DEMONSTRATION_START,
     EVALUATION_STARTS,
@@ -60,10 +61,7 @@ class MountainCarProtocol:
     # comparison between approximators stays one of the approximators alone
 
     def __post_init__(self) -> None:
-        if not 0 <= self.trace_decay <= 1:
-            raise ValueError(
-                f"trace_decay must be in [0, 1], got {self.trace_decay}; e.g. --trace-decay 0.9"
-            )
+        check_trace_decay(self.trace_decay, "--trace-decay 0.9")
 
 
 def make_hedger(env: MountainCarEnv, protocol: MountainCarProtocol, **overrides: Any) -> Hedger:

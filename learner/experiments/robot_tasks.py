@@ -58,6 +58,7 @@ from learner.experiments.seeds import add_seed_arguments, seed_range, seeds_labe
 from learner.experiments.statistics import mean_ci, save_figure
 from learner.hedger import Hedger, HedgerParams
 from learner.jaql import JaqlAgent, JaqlParams, Phase
+from learner.returns import check_trace_decay
 from sim.corridor import EVALUATION_STARTS as CORRIDOR_STARTS
 from sim.corridor import CorridorEnv
 from sim.obstacles import EVALUATION_STARTS as OBSTACLE_STARTS
@@ -175,10 +176,7 @@ class RobotProtocol:
     trace_decay: float = 0.0  # lambda-returns along the reverse cache (ours; JaqlParams)
 
     def __post_init__(self) -> None:
-        if not 0 <= self.trace_decay <= 1:
-            raise ValueError(
-                f"trace_decay must be in [0, 1], got {self.trace_decay}; e.g. --trace-decay 0.9"
-            )
+        check_trace_decay(self.trace_decay, "--trace-decay 0.9")
         if self.task not in ("corridor", "obstacles"):
             raise ValueError(f"task must be 'corridor' or 'obstacles', got {self.task!r}")
         if self.phase_one not in PHASE_ONE_DRIVERS:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from learner.hedger import Hedger, HedgerParams, Update, bootstrap_value
+from learner.hedger import Hedger, HedgerParams, Update
 from learner.jaql import Experience, JaqlAgent, JaqlParams
 
 GAMMA = 0.5
@@ -22,7 +22,10 @@ class RecordingValueFunction:
         self, state, action, reward, next_state, terminal, next_return=None, trace_decay=0.0
     ):
         q_next = 0.0 if terminal else Q_NEXT
-        target = reward + GAMMA * bootstrap_value(q_next, terminal, next_return, trace_decay)
+        if terminal or next_return is None:  # by hand, not through the code under test
+            target = reward + GAMMA * q_next
+        else:
+            target = reward + GAMMA * ((1 - trace_decay) * Q_NEXT + trace_decay * next_return)
         self.calls.append({"t": int(state[0]), "next_return": next_return, "target": target})
         return Update(0.0, 0.0, q_next, target)
 
@@ -111,3 +114,18 @@ def test_hedger_mixes_its_own_max_with_the_successors_target():
 def test_bad_trace_settings_are_refused_with_the_fix(settings, words):
     with pytest.raises(ValueError, match=words.replace("[", r"\[").replace("]", r"\]")):
         JaqlParams(**settings)
+
+
+def test_turning_the_trace_off_and_on_midway_never_chains_to_a_stale_target():
+    agent, values = agent_with(trace_decay=0.5)
+    for t, reward in enumerate([0.0, 0.0, 0.0, 2.0]):
+        agent.queue(Experience(np.array([t]), np.zeros(1), reward, np.array([t + 1]), t == 3))
+    agent.work(deadline=0.0)  # one backup: t = 3, target 2
+    agent.params = JaqlParams(trace_decay=0.0)
+    agent.work(deadline=0.0)  # t = 2, one step: 0 + 0.5 * 1
+    agent.params = JaqlParams(trace_decay=0.5)
+    agent.work()
+    # t = 1 follows t = 2, but t = 2's target was not kept (the old 2 from t = 3 would be
+    # stale): one step, 0 + 0.5 * 1; then t = 0 chains to it again
+    assert [c["next_return"] for c in values.calls] == [None, None, None, 0.5]
+    assert values.calls[3]["target"] == pytest.approx(0.5 * (0.5 * 1 + 0.5 * 0.5))
