@@ -19,7 +19,12 @@ from learner.experiments.mountain_car import (
     MountainCarProtocol,
     demonstrated_agent,
 )
-from learner.experiments.optimal import GreedyPolicy, ValueIterationConfig, optimal_policy
+from learner.experiments.optimal import (
+    GreedyPolicy,
+    ValueIterationConfig,
+    optimal_policy,
+    step_batch,
+)
 from learner.experiments.runner import GreedyStep, evaluate_greedy, run_learning_episode
 from learner.experiments.statistics import save_figure
 from learner.jaql import Phase, ValueFunction
@@ -41,6 +46,42 @@ arrival speed."""
 
 COMPARED_ACTIONS = 9
 """Forces, evenly spaced over [-1, 1], at which Q* and the learned Q are compared."""
+
+EXTRA_SWING = 30
+"""[steps] More than this over the optimum's run from the same start counts as an extra
+swing: half a period of the car's oscillation in the valley is about 30-40 steps."""
+
+WORST_STARTS = 5
+"""Starts listed by how far their greedy run exceeds the optimum's."""
+
+
+@dataclass(frozen=True)
+class OptimumRuns:
+    """Value iteration's greedy runs from the 100 grid starts."""
+
+    positions: FloatArray  # (n,) x before every step of every run
+    steps: IntArray  # (100,) steps counted as table 7.1 counts them (steps_to_goal)
+
+
+def run_optimum(optimum: GreedyPolicy, max_steps: int) -> OptimumRuns:
+    """The optimum's runs from the grid starts, all at once through ``step_batch``: the same
+    dynamics and action set it was solved on, acting as ``GreedyPolicy.__call__`` does."""
+    x, v = (np.array(column, dtype=float) for column in np.asarray(EVALUATION_STARTS).T)
+    running = np.ones(len(x), dtype=bool)
+    steps = np.zeros(len(x), dtype=np.int64)
+    positions: list[FloatArray] = []
+    for _ in range(max_steps):
+        if not running.any():
+            break
+        rows = np.flatnonzero(running)
+        positions.append(x[rows].copy())
+        chosen = optimum.actions[np.argmax(optimum.action_values(x[rows], v[rows]), axis=1)]
+        step = step_batch(optimum.params, x[rows], v[rows], chosen)
+        x[rows], v[rows] = step.position, step.velocity
+        arrived = step.terminated
+        steps[rows[~arrived]] += 1  # the arriving step is not counted (steps_to_goal)
+        running[rows[arrived]] = False
+    return OptimumRuns(np.concatenate(positions), steps)
 
 
 @dataclass(frozen=True)
@@ -101,10 +142,13 @@ def discounted_returns(start: IntArray, rewards: FloatArray, gamma: float) -> Fl
 
 
 def compare_with_optimum(
-    trace: GreedyTrace, value_function: ValueFunction, optimum: GreedyPolicy
+    trace: GreedyTrace,
+    value_function: ValueFunction,
+    optimum: GreedyPolicy,
+    optimum_runs: OptimumRuns,
 ) -> dict[str, Any]:
-    """Regret against Q* by region, values against V* and the run's own return, and the
-    action preference near the top."""
+    """Regret against Q* by region, values against V* and the run's own return, steps against
+    the optimum's own runs, and the action preference near the top."""
     x, v = trace.states[:, 0], trace.states[:, 1]
     forces = np.linspace(-1.0, 1.0, COMPARED_ACTIONS)
     q_star = optimum.action_values(x, v, forces)  # (n, A)
@@ -121,6 +165,9 @@ def compare_with_optimum(
                 "x_low": low if math.isfinite(low) else None,  # JSON has no infinity
                 "x_high": high if math.isfinite(high) else None,
                 "steps": int(band.sum()),
+                "optimal_steps": int(
+                    ((optimum_runs.positions >= low) & (optimum_runs.positions < high)).sum()
+                ),
                 "regret_per_start": float(regret[band].sum() / starts),
                 "value": _mean(trace.learned_values[band]),
                 "optimal_value": _mean(v_star[band]),
@@ -133,8 +180,27 @@ def compare_with_optimum(
         "success": 100.0 * float(trace.success.mean()),
         "arrival_speed": _mean(trace.arrival_speeds),
         "regret_per_start": float(regret.sum() / starts),
+        "excess_steps": excess_steps(trace, optimum_runs),
         "regions": regions,
         "near_top": near_top(trace, value_function, q_star, forces),
+    }
+
+
+def excess_steps(trace: GreedyTrace, optimum_runs: OptimumRuns) -> dict[str, Any]:
+    """Each start's counted steps (a failure counts all 200) over the optimum's from the same
+    start: their quantiles, the share of starts with an extra swing, and the worst starts."""
+    counted = np.where(trace.success > 0, trace.steps - 1, trace.steps)  # steps_to_goal
+    excess = counted - optimum_runs.steps
+    worst = np.argsort(-excess, kind="stable")[:WORST_STARTS]
+    return {
+        "mean": float(excess.mean()),
+        "quantiles": {str(q): float(np.percentile(excess, q)) for q in (10, 25, 50, 75, 90)},
+        "extra_swing_share": 100.0 * float(np.mean(excess > EXTRA_SWING)),
+        "extra_swing_steps_per_start": float(np.where(excess > EXTRA_SWING, excess, 0).mean()),
+        "worst": [
+            {"start": np.asarray(EVALUATION_STARTS[i]).tolist(), "excess": int(excess[i])}
+            for i in worst
+        ],
     }
 
 
@@ -185,6 +251,7 @@ def train_and_compare(
 ) -> list[dict[str, Any]]:
     """One seed of the mountain-car bench's training, compared with Q* at each checkpoint
     (phase-two runs done)."""
+    optimum_runs = run_optimum(optimum, protocol.max_steps)
     training_env, agent = demonstrated_agent(seed, protocol, learner)
     value_function = agent.value_function
     done, found = 0, []
@@ -193,7 +260,8 @@ def train_and_compare(
             run_learning_episode(training_env, agent, Phase.TWO, protocol.max_steps)
             done += 1
         trace = trace_greedy(value_function, protocol)
-        found.append({"runs": checkpoint, **compare_with_optimum(trace, value_function, optimum)})
+        compared = compare_with_optimum(trace, value_function, optimum, optimum_runs)
+        found.append({"runs": checkpoint, **compared})
         print_checkpoint(found[-1])
     return found
 
@@ -207,11 +275,21 @@ def print_checkpoint(point: dict[str, Any]) -> None:
         " a start",
         flush=True,
     )
-    print(f"  {'region':14s} {'steps':>6s} {'regret':>7s} {'value':>7s} {'V*':>7s} {'own':>7s}")
+    header = ("steps", "VI's", "regret", "value", "V*", "own")
+    print(f"  {'region':14s} " + " ".join(f"{name:>7s}" for name in header))
     for row in point["regions"]:
         cells = [row[k] for k in ("value", "optimal_value", "own_return")]
         shown = " ".join("      -" if c is None else f"{c:7.3f}" for c in cells)
-        print(f"  {row['region']:14s} {row['steps']:6d} {row['regret_per_start']:7.3f} {shown}")
+        counts = f"{row['steps']:7d} {row['optimal_steps']:7d}"
+        print(f"  {row['region']:14s} {counts} {row['regret_per_start']:7.3f} {shown}")
+    excess = point["excess_steps"]
+    quantiles = ", ".join(f"{q}th {value:+.0f}" for q, value in excess["quantiles"].items())
+    print(
+        f"  steps over value iteration's from the same start: mean {excess['mean']:+.1f} "
+        f"({quantiles}); {excess['extra_swing_share']:.0f} % of starts take an extra swing "
+        f"(> {EXTRA_SWING} over), {excess['extra_swing_steps_per_start']:.1f} steps a start",
+        flush=True,
+    )
     top = point["near_top"]
     if top["steps"]:
         print(
@@ -272,6 +350,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     defaults = MountainCarProtocol()
     parser.add_argument("--epsilon", type=float, default=defaults.epsilon)
     parser.add_argument("--sigma", type=float, default=defaults.sigma)
+    parser.add_argument(
+        "--trace-decay",
+        type=float,
+        default=defaults.trace_decay,
+        help="lambda of the reverse cache's lambda-returns, as in jaql bench mountain-car "
+        "(ours; 0, the default, is the dissertation's one-step backups)",
+    )
     parser.add_argument("--plot", metavar="PATH", help="write the comparison as PNG")
 
 
@@ -293,7 +378,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         raise ValueError(f"--seed must be >= 0, got {args.seed}")
     start = time.perf_counter()
     config = ValueIterationConfig(grid=args.grid)
-    protocol = MountainCarProtocol(runs=args.at[-1], epsilon=args.epsilon, sigma=args.sigma)
+    protocol = MountainCarProtocol(
+        runs=args.at[-1], epsilon=args.epsilon, sigma=args.sigma, trace_decay=args.trace_decay
+    )
     print(f"value iteration on a {args.grid} x {args.grid} grid ...", flush=True)
     _, optimum = optimal_policy("velocity_penalty", config)
     print(f"mountain-car, {args.learner}, seed {args.seed}, compared after {args.at} runs")

@@ -9,12 +9,16 @@ import numpy as np
 import pytest
 
 from learner.experiments import mountain_car as mc
+from learner.experiments.evaluation import steps_to_goal
+from learner.experiments.fixed_policies import run_on_grid
 from learner.experiments.mountain_car_regret import (
     COMPARED_ACTIONS,
+    EXTRA_SWING,
     REGIONS,
     check_checkpoints,
     compare_with_optimum,
     discounted_returns,
+    run_optimum,
     trace_greedy,
 )
 from learner.experiments.optimal import ValueIterationConfig, optimal_policy, step_batch
@@ -27,6 +31,11 @@ FORCES = np.linspace(-1.0, 1.0, COMPARED_ACTIONS)
 @pytest.fixture(scope="module")
 def optimum():
     return optimal_policy("velocity_penalty", ValueIterationConfig(grid=61))[1]
+
+
+@pytest.fixture(scope="module")
+def optimum_runs(optimum):
+    return run_optimum(optimum, mc.MountainCarProtocol().max_steps)
 
 
 class Acting:
@@ -56,10 +65,10 @@ def best_of_forces(optimum):
     return choose
 
 
-def test_the_optimum_has_no_regret_and_its_values_are_v_star(optimum):
+def test_the_optimum_has_no_regret_and_its_values_are_v_star(optimum, optimum_runs):
     acting = Acting(optimum, best_of_forces(optimum))
     trace = trace_greedy(acting, mc.MountainCarProtocol())
-    found = compare_with_optimum(trace, acting, optimum)
+    found = compare_with_optimum(trace, acting, optimum, optimum_runs)
     assert found["regret_per_start"] == 0.0
     regions = found["regions"]
     assert sum(row["steps"] for row in regions) == trace.steps.sum() == len(trace.actions)
@@ -74,10 +83,11 @@ def test_the_optimum_has_no_regret_and_its_values_are_v_star(optimum):
     np.testing.assert_allclose(example["q_learned"], example["q_optimal"], atol=1e-12)
 
 
-def test_always_right_scores_table_7_1_and_loses_value_to_braking(optimum):
+def test_always_right_scores_table_7_1_and_loses_value_to_braking(optimum, optimum_runs):
     # Table 7.1: always right earns 0.12 with 80 % success (the same 100 starts and dynamics).
     acting = Acting(optimum, lambda states: np.ones(len(states)))
-    found = compare_with_optimum(trace_greedy(acting, mc.MountainCarProtocol()), acting, optimum)
+    trace = trace_greedy(acting, mc.MountainCarProtocol())
+    found = compare_with_optimum(trace, acting, optimum, optimum_runs)
     assert round(found["reward"], 2) == 0.12 and found["success"] == 80.0
     assert found["regret_per_start"] > 0
     top = found["near_top"]
@@ -86,6 +96,48 @@ def test_always_right_scores_table_7_1_and_loses_value_to_braking(optimum):
     for row in found["regions"]:
         if row["steps"]:
             assert row["value"] <= row["optimal_value"] + 1e-12
+
+
+def test_the_optimums_batch_runs_are_its_runs_through_the_environment(optimum, optimum_runs):
+    # Oracle: the same policy stepped one start at a time by MountainCarEnv (table 7.1's
+    # evaluation), counted by steps_to_goal.
+    np.testing.assert_array_equal(optimum_runs.steps, steps_to_goal(run_on_grid(optimum)))
+    through_env = run_on_grid(optimum)
+    assert len(optimum_runs.positions) == through_env.steps.sum()
+
+
+def test_the_optimum_acting_has_no_excess_steps(optimum, optimum_runs):
+    def its_own_choice(states):
+        q = optimum.action_values(states[:, 0], states[:, 1])
+        return optimum.actions[np.argmax(q, axis=1)]
+
+    acting = Acting(optimum, its_own_choice)
+    found = compare_with_optimum(
+        trace_greedy(acting, mc.MountainCarProtocol()), acting, optimum, optimum_runs
+    )
+    excess = found["excess_steps"]
+    assert excess["mean"] == 0.0 and set(excess["quantiles"].values()) == {0.0}
+    assert excess["extra_swing_share"] == 0.0
+    for row in found["regions"]:
+        assert row["steps"] == row["optimal_steps"]
+
+
+def test_always_left_takes_extra_swings_where_it_fails(optimum, optimum_runs):
+    # Always left reaches the goal from 12 starts (table 7.1); every other start counts 200
+    # steps, mostly far over the optimum's (on this coarse 61-point grid the optimum itself
+    # takes up to 184 steps from one start).
+    acting = Acting(optimum, lambda states: -np.ones(len(states)))
+    trace = trace_greedy(acting, mc.MountainCarProtocol())
+    excess = compare_with_optimum(trace, acting, optimum, optimum_runs)["excess_steps"]
+    counted = np.where(trace.success > 0, trace.steps - 1, trace.steps)
+    assert excess["mean"] == pytest.approx(np.mean(counted - optimum_runs.steps))
+    over = counted - optimum_runs.steps
+    assert excess["extra_swing_share"] == pytest.approx(100 * np.mean(over > EXTRA_SWING))
+    assert excess["extra_swing_share"] >= 80.0
+    assert excess["extra_swing_steps_per_start"] == pytest.approx(
+        np.where(over > EXTRA_SWING, over, 0).mean()
+    )
+    assert [row["excess"] for row in excess["worst"]] == sorted(over, reverse=True)[:5]
 
 
 def test_the_trace_records_every_step_of_the_grid_evaluation():
@@ -147,6 +199,7 @@ def test_cli_writes_json_and_plot(tmp_path, capsys):
     figures_path, plot_path = tmp_path / "regret.json", tmp_path / "regret.png"
     argv = ["bench", "mountain-car-regret", "--learner", "tabular", "--at", "0", "1"]
     argv += ["--grid", "31", "--json", str(figures_path), "--plot", str(plot_path)]
+    argv += ["--trace-decay", "0.5"]
     assert main(argv) == 0
     figures = json.loads(figures_path.read_text())
     assert [point["runs"] for point in figures["checkpoints"]] == [0, 1]
@@ -155,6 +208,18 @@ def test_cli_writes_json_and_plot(tmp_path, capsys):
         assert sum(row["steps"] for row in point["regions"]) > 0
         assert 0.0 <= point["success"] <= 100.0
     assert figures["config"]["learner"] == "tabular" and figures["config"]["at"] == [0, 1]
+    assert figures["config"]["trace_decay"] == 0.5
+    for point in figures["checkpoints"]:
+        assert len(point["excess_steps"]["worst"]) == 5
     assert "Infinity" not in figures_path.read_text()  # strict JSON: unbounded ends are null
     assert plot_path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert "near the top" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "near the top" in printed and "extra swing" in printed
+
+
+def test_cli_refuses_a_trace_decay_out_of_range(capsys):
+    argv = ["bench", "mountain-car-regret", "--learner", "tabular", "--trace-decay", "1.5"]
+    assert main(argv) == 2
+    refused = capsys.readouterr()
+    assert "got 1.5" in refused.err and "--trace-decay 0.9" in refused.err
+    assert "value iteration" not in refused.out  # refused before the long work
