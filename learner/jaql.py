@@ -57,6 +57,24 @@ class Actor(StrEnum):
     FALLBACK = "fallback"  # the supplied policy, because the learner did not know
 
 
+def check_explore_hold(hold: Any, example: str = "explore_hold=5") -> None:
+    """ValueError naming the value and the fix unless hold is a whole number >= 1."""
+    if isinstance(hold, bool) or not isinstance(hold, int | np.integer) or hold < 1:
+        raise ValueError(
+            f"explore_hold must be a whole number of steps >= 1, got {hold!r}; e.g. {example} "
+            "to hold each exploratory push for 5 steps, or 1 for a fresh one at every step "
+            "(the dissertation's)"
+        )
+
+
+def burst_probability(epsilon: float, hold: int) -> float:
+    """The chance that a step not exploring starts a burst of ``hold`` exploring steps, such
+    that a share epsilon of all steps explore: a renewal of g greedy steps (geometric, mean
+    (1 - p) / p) and then hold exploring ones explores hold p / (hold p + 1 - p) of the time.
+    epsilon itself for hold 1; 1 for epsilon 1."""
+    return epsilon / (hold * (1.0 - epsilon) + epsilon)
+
+
 class Phase(IntEnum):
     ONE = 1  # the demonstrator drives, the learner watches
     TWO = 2  # the learner drives
@@ -79,6 +97,13 @@ class JaqlParams:
     # collapse (docs/RESULTS.md, "What the collapse is") and line-car's values near 0. In a
     # lambda-return the max weighs 1 - lambda, and the error settles at gamma (1 - lambda)
     # b / (1 - gamma) instead of gamma b / (1 - gamma): a tenth for lambda 0.9.
+    explore_hold: int = 1  # [steps] how long one exploratory perturbation lasts (ours; 1 is
+    # the dissertation's fresh Gaussian at every exploratory step). With hold H a step that
+    # is not exploring starts a burst with probability epsilon / (H (1 - epsilon) + epsilon),
+    # and the burst adds one Gaussian draw to the greedy action for H steps, so that epsilon
+    # stays the share of steps that explore. One step's push seldom changes where a car or
+    # robot goes; H in a row can, and that is what a flat Q cannot tell the greedy search
+    # (docs/RESULTS.md, "Held exploration").
 
     def __post_init__(self) -> None:
         if not 0 <= self.epsilon <= 1:
@@ -86,6 +111,7 @@ class JaqlParams:
         if not self.sigma >= 0:  # written so that NaN fails too
             raise ValueError(f"sigma must be a number >= 0 (action units), got {self.sigma}")
         check_trace_decay(self.trace_decay)
+        check_explore_hold(self.explore_hold)
         if self.trace_decay > 0 and not self.reverse_cache:
             raise ValueError(
                 f"trace_decay {self.trace_decay} needs the reverse cache (the lambda-return "
@@ -134,6 +160,8 @@ class JaqlAgent:
     backups: int = 0  # experiences learned from so far
     last_target: float | None = None  # the last backup's target: G' for its predecessor
     last_greedy: tuple[FloatArray, FloatArray, float] | None = None  # (state, action, value)
+    held_noise: FloatArray | None = None  # the exploratory burst's Gaussian (explore_hold)
+    hold_left: int = 0  # the burst's steps still to come, this one included
 
     def __post_init__(self) -> None:
         self.action_low = np.atleast_1d(np.asarray(self.action_low, dtype=float))
@@ -154,10 +182,22 @@ class JaqlAgent:
         action, knows = self.greedy(observation)
         if not knows and self.params.fallback and self.supplied_policy is not None:
             return Decision(self._clip(self.supplied_policy(observation)), Actor.FALLBACK)
-        if self.rng.random() < self.params.epsilon:
-            noisy = action + self.rng.normal(0.0, self.params.sigma, size=action.shape)
-            return Decision(self._clip(noisy), Actor.EXPLORATION)
+        noise = self._exploration_noise(action.shape)
+        if noise is not None:
+            return Decision(self._clip(action + noise), Actor.EXPLORATION)
         return Decision(action, Actor.LEARNER)
+
+    def _exploration_noise(self, shape: tuple[int, ...]) -> FloatArray | None:
+        """This step's exploratory perturbation, or None to act greedily: a burst goes on,
+        or one starts with burst_probability (epsilon with no hold)."""
+        hold = self.params.explore_hold
+        if self.hold_left <= 0 and self.rng.random() < burst_probability(self.params.epsilon, hold):
+            self.held_noise = self.rng.normal(0.0, self.params.sigma, size=shape)
+            self.hold_left = hold
+        if self.hold_left <= 0 or self.held_noise is None:
+            return None
+        self.hold_left -= 1
+        return self.held_noise
 
     def _clip(self, action: FloatArray) -> FloatArray:
         return np.clip(
@@ -194,7 +234,9 @@ class JaqlAgent:
             self._release()
 
     def queue_episode_end(self) -> None:
-        """The episode is over: everything on the stack becomes due, newest first."""
+        """The episode is over: everything on the stack becomes due, newest first. An
+        exploratory burst ends with it."""
+        self.hold_left = 0
         self._release()
 
     def _release(self) -> None:

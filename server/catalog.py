@@ -276,6 +276,14 @@ COMMON = [
     _param("gamma", "float", 0.99, 0.0, 1.0, "discount factor"),
     _param("epsilon", "float", 0.2, 0.0, 1.0, "phase two: chance of an exploratory action"),
     _param("sigma", "float", 0.1, 0.0, 10.0, "phase two: exploration noise [action units]"),
+    _param(
+        "explore_hold",
+        "int",
+        1,
+        1,
+        100,
+        "phase two: steps one exploratory push lasts (ours; 1: a fresh one at every step)",
+    ),
     _param("reverse_cache", "bool", True, None, None, "reverse experience cache (5.5.2)"),
     _param(
         "trace_decay",
@@ -331,6 +339,7 @@ STUDIO_DEFAULTS = {
     "lwa_ranks_unknown": False,
     "reverse_cache": True,
     "trace_decay": 0.0,
+    "explore_hold": 1,
     "fallback": True,
     "n_obstacles": 1,
     "corridor_length": 10.0,
@@ -342,7 +351,12 @@ STUDIO_DEFAULTS = {
 }
 
 
-ADDED_PARAMETERS = {"prefer_confident": False, "lwa_ranks_unknown": False, "trace_decay": 0.0}
+ADDED_PARAMETERS = {
+    "prefer_confident": False,
+    "lwa_ranks_unknown": False,
+    "trace_decay": 0.0,
+    "explore_hold": 1,
+}
 """Parameters newer than some saved sessions, with the value those sessions ran with."""
 
 

@@ -56,6 +56,7 @@ class Parameters(Strict):
     gamma: Annotated[float, Field(ge=0, lt=1, allow_inf_nan=False)] | None = None
     epsilon: Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)] | None = None
     sigma: Annotated[float, Field(ge=0, le=10, allow_inf_nan=False)] | None = None
+    explore_hold: Annotated[int, Field(ge=1, le=100)] | None = None
     k: Annotated[int, Field(ge=2, le=200)] | None = None
     bandwidth: Annotated[float, Field(gt=0, le=10, allow_inf_nan=False)] | None = None
     use_hull: bool | None = None

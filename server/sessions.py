@@ -95,6 +95,7 @@ def jaql_params(p: Parameters) -> JaqlParams:
         reverse_cache=p.reverse_cache,
         fallback=p.fallback,
         trace_decay=p.trace_decay,
+        explore_hold=p.explore_hold,
     )
 
 

@@ -28,7 +28,7 @@ from learner.experiments.runner import evaluate_greedy, run_learning_episode
 from learner.experiments.seeds import add_seed_arguments, seed_range, seeds_label
 from learner.experiments.statistics import curve_summary, plot_curves, print_curve
 from learner.hedger import Hedger, HedgerParams
-from learner.jaql import JaqlAgent, JaqlParams, Phase, ValueFunction
+from learner.jaql import JaqlAgent, JaqlParams, Phase, ValueFunction, check_explore_hold
 from learner.returns import check_trace_decay
 from sim.mountain_car import (
     DEMONSTRATION_START,
@@ -59,9 +59,12 @@ class MountainCarProtocol:
     trace_decay: float = 0.0  # lambda of the reverse cache's lambda-returns (ours; 0 is the
     # dissertation's one-step backups; JaqlParams.trace_decay). Every learner takes it, so a
     # comparison between approximators stays one of the approximators alone
+    explore_hold: int = 1  # [steps] an exploratory push lasts this long (ours; 1 is a fresh
+    # Gaussian at every exploratory step; JaqlParams.explore_hold)
 
     def __post_init__(self) -> None:
         check_trace_decay(self.trace_decay, "--trace-decay 0.9")
+        check_explore_hold(self.explore_hold, "--explore-hold 5")
 
 
 def make_hedger(env: MountainCarEnv, protocol: MountainCarProtocol, **overrides: Any) -> Hedger:
@@ -191,7 +194,10 @@ def demonstrated_agent(
         env.action_space.high,
         rng,
         JaqlParams(
-            epsilon=protocol.epsilon, sigma=protocol.sigma, trace_decay=protocol.trace_decay
+            epsilon=protocol.epsilon,
+            sigma=protocol.sigma,
+            trace_decay=protocol.trace_decay,
+            explore_hold=protocol.explore_hold,
         ),
     )
     demonstrate(training_env, agent, protocol, seed)
@@ -357,6 +363,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "one step at a time as the dissertation does)",
     )
     parser.add_argument(
+        "--explore-hold",
+        type=int,
+        default=defaults.explore_hold,
+        help="steps an exploratory push lasts (ours; 1, the default, draws a fresh one at "
+        "every exploratory step as the dissertation does; a burst starts with probability "
+        "epsilon / hold)",
+    )
+    parser.add_argument(
         "--evaluation-workers",
         type=int,
         default=0,
@@ -403,12 +417,17 @@ def run(args: argparse.Namespace) -> dict:
             "one after another in this process)"
         )
     protocol = MountainCarProtocol(
-        runs=args.runs, epsilon=args.epsilon, sigma=args.sigma, trace_decay=args.trace_decay
+        runs=args.runs,
+        epsilon=args.epsilon,
+        sigma=args.sigma,
+        trace_decay=args.trace_decay,
+        explore_hold=args.explore_hold,
     )
     start = time.perf_counter()
     print(
         f"mountain-car, {args.learner}, {args.seeds} seed(s) x {args.runs} phase-two runs, "
-        f"trace decay {protocol.trace_decay}",
+        f"trace decay {protocol.trace_decay}, exploration held {protocol.explore_hold} "
+        "step(s)",
         flush=True,
     )
     results = run_all_seeds(args, protocol)
@@ -419,6 +438,8 @@ def run(args: argparse.Namespace) -> dict:
     print_curve(summary, "table 7.2 JAQL after 500 runs: reward 0.46, steps 70.87, 95.33 %")
     if args.plot:
         traced = f", lambda {protocol.trace_decay:g}" if protocol.trace_decay else ""
+        if protocol.explore_hold > 1:
+            traced += f", exploration held {protocol.explore_hold}"
         title = f"Mountain-car, {args.learner}{traced} ({seeds_label(args)})"
         plot_curves(summary, args.plot, title)
     return {

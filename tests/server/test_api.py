@@ -107,6 +107,21 @@ def test_lambda_returns_reach_the_sessions_agent_and_need_the_reverse_cache(clie
     assert client.put(url, json={"parameters": {"trace_decay": 1.5}}).status_code == 422
 
 
+def test_held_exploration_applies_at_once_without_a_rebuild(client, new_session):
+    car = new_session("mountain-car", explore_hold=5)
+    session = store_of(client).get(car["id"])
+    assert car["parameters"]["explore_hold"] == 5 and session.agent.params.explore_hold == 5
+    assert new_session("line-car")["parameters"]["explore_hold"] == 1  # the dissertation's
+    learner = session.value_function
+    url = f"/api/sessions/{car['id']}/parameters"
+    assert client.put(url, json={"parameters": {"explore_hold": 10}}).status_code == 200
+    assert store_of(client).get(car["id"]).agent.params.explore_hold == 10
+    assert store_of(client).get(car["id"]).value_function is learner  # acting only: no rebuild
+    for bad in (0, 101, 2.5):
+        refused = client.put(url, json={"parameters": {"explore_hold": bad}})
+        assert refused.status_code == 422 and "explore_hold" in refused.text
+
+
 def test_lwa_ranks_unknown_without_prefer_confident_is_refused_naming_the_fix(client, new_session):
     body = {
         "world": "obstacles",

@@ -14,6 +14,7 @@ export const FIELDS = [
   { name: "gamma", label: "gamma (discount)", kind: "float", min: 0, max: 0.9999 },
   { name: "epsilon", label: "epsilon (explore)", kind: "float", min: 0, max: 1 },
   { name: "sigma", label: "sigma (action noise)", kind: "float", min: 0, max: 10 },
+  { name: "explore_hold", label: "exploration hold [steps]", kind: "int", min: 1, max: 100 },
   { name: "k", label: "k (neighbours)", kind: "int", min: 2, max: 200 },
   { name: "bandwidth", label: "bandwidth", kind: "float", min: 0, max: 10 },
   { name: "speed", label: "speed factor", kind: "float", min: 0.05, max: 16, id: "speed" },
@@ -31,7 +32,7 @@ export const FIELDS = [
 ];
 
 /** Settings that apply at once; the rest rebuild the learner (the Apply hint says so). */
-const IMMEDIATE = new Set(["speed", "deadman", "epsilon", "sigma"]);
+const IMMEDIATE = new Set(["speed", "deadman", "epsilon", "sigma", "explore_hold"]);
 
 export const fieldId = (field) => field.id ?? `param-${field.name.replace(/_/g, "-")}`;
 
