@@ -357,6 +357,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="lambda of the reverse cache's lambda-returns, as in jaql bench mountain-car "
         "(ours; 0, the default, is the dissertation's one-step backups)",
     )
+    parser.add_argument(
+        "--explore-hold",
+        type=int,
+        default=defaults.explore_hold,
+        help="steps an exploratory push lasts, as in jaql bench mountain-car (ours; 1, the "
+        "default, is a fresh one at every exploratory step)",
+    )
     parser.add_argument("--plot", metavar="PATH", help="write the comparison as PNG")
 
 
@@ -379,7 +386,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     start = time.perf_counter()
     config = ValueIterationConfig(grid=args.grid)
     protocol = MountainCarProtocol(
-        runs=args.at[-1], epsilon=args.epsilon, sigma=args.sigma, trace_decay=args.trace_decay
+        runs=args.at[-1],
+        epsilon=args.epsilon,
+        sigma=args.sigma,
+        trace_decay=args.trace_decay,
+        explore_hold=args.explore_hold,
     )
     print(f"value iteration on a {args.grid} x {args.grid} grid ...", flush=True)
     _, optimum = optimal_policy("velocity_penalty", config)

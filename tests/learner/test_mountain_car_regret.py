@@ -199,7 +199,7 @@ def test_cli_writes_json_and_plot(tmp_path, capsys):
     figures_path, plot_path = tmp_path / "regret.json", tmp_path / "regret.png"
     argv = ["bench", "mountain-car-regret", "--learner", "tabular", "--at", "0", "1"]
     argv += ["--grid", "31", "--json", str(figures_path), "--plot", str(plot_path)]
-    argv += ["--trace-decay", "0.5"]
+    argv += ["--trace-decay", "0.5", "--explore-hold", "3"]
     assert main(argv) == 0
     figures = json.loads(figures_path.read_text())
     assert [point["runs"] for point in figures["checkpoints"]] == [0, 1]
@@ -208,7 +208,7 @@ def test_cli_writes_json_and_plot(tmp_path, capsys):
         assert sum(row["steps"] for row in point["regions"]) > 0
         assert 0.0 <= point["success"] <= 100.0
     assert figures["config"]["learner"] == "tabular" and figures["config"]["at"] == [0, 1]
-    assert figures["config"]["trace_decay"] == 0.5
+    assert figures["config"]["trace_decay"] == 0.5 and figures["config"]["explore_hold"] == 3
     for point in figures["checkpoints"]:
         assert len(point["excess_steps"]["worst"]) == 5
     assert "Infinity" not in figures_path.read_text()  # strict JSON: unbounded ends are null
