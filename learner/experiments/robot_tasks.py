@@ -57,7 +57,7 @@ from learner.experiments.runner import evaluate_greedy, run_learning_episode
 from learner.experiments.seeds import add_seed_arguments, seed_range, seeds_label
 from learner.experiments.statistics import mean_ci, save_figure
 from learner.hedger import Hedger, HedgerParams
-from learner.jaql import JaqlAgent, JaqlParams, Phase
+from learner.jaql import JaqlAgent, JaqlParams, Phase, check_explore_hold
 from learner.returns import check_trace_decay
 from sim.corridor import EVALUATION_STARTS as CORRIDOR_STARTS
 from sim.corridor import CorridorEnv
@@ -174,9 +174,11 @@ class RobotProtocol:
     epsilon: float = 0.2  # exploration probability (7.3, 7.4)
     sigma: float = 0.03  # [action units] exploration noise: 7.3's variance 0.001, 7.4's 0.03
     trace_decay: float = 0.0  # lambda-returns along the reverse cache (ours; JaqlParams)
+    explore_hold: int = 1  # [steps] an exploratory push lasts this long (ours; JaqlParams)
 
     def __post_init__(self) -> None:
         check_trace_decay(self.trace_decay, "--trace-decay 0.9")
+        check_explore_hold(self.explore_hold, "--explore-hold 5")
         if self.task not in ("corridor", "obstacles"):
             raise ValueError(f"task must be 'corridor' or 'obstacles', got {self.task!r}")
         if self.phase_one not in PHASE_ONE_DRIVERS:
@@ -323,7 +325,10 @@ def make_agent(setup: Setup, hedger: Hedger, protocol: RobotProtocol, seed: int)
         actions.high,
         np.random.default_rng(seed),
         JaqlParams(
-            epsilon=protocol.epsilon, sigma=protocol.sigma, trace_decay=protocol.trace_decay
+            epsilon=protocol.epsilon,
+            sigma=protocol.sigma,
+            trace_decay=protocol.trace_decay,
+            explore_hold=protocol.explore_hold,
         ),
         supplied_policy=setup.supplied_policy,
     )
@@ -516,6 +521,13 @@ def add_common_arguments(parser: argparse.ArgumentParser, runs: int) -> None:
         default=RobotProtocol.trace_decay,
         help="lambda of the reverse cache's lambda-returns (ours; 0 backs up one step)",
     )
+    parser.add_argument(
+        "--explore-hold",
+        type=int,
+        default=RobotProtocol.explore_hold,
+        help="steps an exploratory push lasts (ours; 1 draws a fresh one at every "
+        "exploratory step, as the dissertation does)",
+    )
 
 
 def add_corridor_arguments(parser: argparse.ArgumentParser) -> None:
@@ -542,6 +554,7 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
         "evaluate_every": args.evaluate_every,
         "learner": args.learner,
         "trace_decay": args.trace_decay,
+        "explore_hold": args.explore_hold,
     }
     if args.demonstrations is not None:
         overrides["demonstrations"] = args.demonstrations

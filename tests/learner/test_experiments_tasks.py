@@ -361,6 +361,15 @@ def test_trace_decay_reaches_the_robot_agent_and_bad_values_are_refused():
         obstacles_protocol(0, trace_decay=1.5)
 
 
+def test_explore_hold_reaches_the_robot_agent_and_bad_values_name_the_option(capsys):
+    protocol = obstacles_protocol(0, explore_hold=4)
+    setup = obstacles_setup(0, protocol)
+    assert make_agent(setup, make_hedger(setup, protocol), protocol, 0).params.explore_hold == 4
+    argv = ["bench", "obstacles", "--obstacles", "0", "--seeds", "1", "--workers", "1"]
+    assert main([*argv, "--explore-hold", "0"]) == 2
+    assert "got 0; e.g. --explore-hold 5" in capsys.readouterr().err
+
+
 def test_mountain_car_trace_decay_reaches_the_json_and_bad_values_name_the_option(tmp_path, capsys):
     path = tmp_path / "car.json"
     argv = ["bench", "mountain-car", "--runs", "1", "--seeds", "1", "--workers", "1"]
