@@ -40,6 +40,7 @@ def curve_point(name: str, runs: int) -> dict:
         "mountain-car-hedger-shift",
         "mountain-car-hedger-shift-target",
         "mountain-car-hedger-shift-target-lambda",
+        "mountain-car-hedger-shift-target-lambda-hold",
         "mountain-car-hedger-lambda",
     ],
 )
@@ -244,6 +245,51 @@ def test_lambda_meets_every_target_at_the_runs_the_readme_names() -> None:
     best = at[150]
     assert "All three of the issue's figures at runs 100, 130-150 and 180" in row
     assert f"{best['success']:.1f} %, {best['steps']:.1f} steps, reward {best['reward']:.2f}" in row
+
+
+def test_held_exploration_row_is_the_json() -> None:
+    name = f"{SHIFT}-target-lambda-hold"
+    config = bench(name)["config"]
+    assert (config["trace_decay"], config["explore_hold"]) == (0.9, 10)
+    assert (config["epsilon"], config["sigma"], config["seeds"]) == (0.3, 1.0, 10)
+    last = curve_point(name, 500)
+    row = next(line for line in README.splitlines() if "--explore-hold 10`) |" in line)
+    expected = f"{last['success']:.1f} % success, {last['steps']:.1f} steps, reward "
+    assert expected + f"{interval(last, 'reward', 2)} at run 500" in row
+    finals = [seed[-1] for seed in bench(name)["seeds"]]
+    rewards, steps = [f["reward"] for f in finals], [f["steps"] for f in finals]
+    spread = f"every seed {min(rewards):.2f}-{max(rewards):.2f}, {min(steps):.1f}-{max(steps):.1f}"
+    assert spread in row and all(f["success"] == 100.0 for f in finals)
+    at = {p["runs"]: p for p in bench(name)["curve"]}
+    met = [
+        r for r, p in at.items() if p["success"] >= 95 and p["steps"] <= 71 and p["reward"] >= 0.46
+    ]
+    assert met == list(range(80, 501, 10))
+    assert "every evaluation from run 80 on" in row
+
+
+def test_regret_excess_figures_are_the_json() -> None:
+    plain = bench("mountain-car-regret-lambda")["checkpoints"][-1]
+    held = bench("mountain-car-regret-lambda-hold")["checkpoints"][-1]
+    assert plain["runs"] == held["runs"] == 500
+    assert bench("mountain-car-regret-lambda-hold")["config"]["explore_hold"] == 10
+    text = " ".join(RESULTS.split())
+    excess, kept = plain["excess_steps"], held["excess_steps"]
+    assert f"the median start takes {excess['quantiles']['50']:.0f} steps more" in text
+    assert f"and {excess['extra_swing_share']:.0f} % of the starts take a whole extra swing" in text
+    assert f"{excess['extra_swing_steps_per_start']:.1f} of the {excess['mean']:.1f} steps" in text
+    assert kept["quantiles"]["50"] == 0.0
+    assert f"the 90th percentile is {kept['quantiles']['90']:.0f} over" in text
+    assert f"(against {excess['quantiles']['90']:.0f})" in text
+    swings = f"{kept['extra_swing_share']:.0f} % of the starts"
+    assert f"({swings}, {kept['extra_swing_steps_per_start']:.1f} steps a start)" in text
+    regions = {row["region"]: row for row in plain["regions"]}
+    top = regions["near the top"]
+    assert f"({top['steps']:,} against {top['optimal_steps']:,} over the 100 runs)" in text
+    middle = [regions["left slope"], regions["valley"]]
+    valley_steps = sum(r["steps"] for r in middle)
+    valley_optimal = sum(r["optimal_steps"] for r in middle)
+    assert f"({valley_steps:,} against {valley_optimal:,})" in text
 
 
 def test_explore_less_row_is_the_json() -> None:
