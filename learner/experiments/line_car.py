@@ -21,7 +21,7 @@ from learner.experiments.runner import evaluate_greedy, run_learning_episode
 from learner.experiments.seeds import add_seed_arguments, seed_range, seeds_label
 from learner.experiments.statistics import curve_summary, plot_curves
 from learner.hedger import Hedger, HedgerParams
-from learner.jaql import JaqlAgent, JaqlParams, Phase
+from learner.jaql import JaqlAgent, JaqlParams, Phase, check_explore_hold
 from sim.line_car import START_STATE, LineCarEnv
 
 TABLE_7_3: dict[str, tuple[float, float]] = {
@@ -50,6 +50,7 @@ class LineCarProtocol:
     sigma: float = 0.1  # [m/s^2] std of the noise on an exploratory action (ours)
     k: int = 30  # LWR neighbours (ours: 7.2 does not say; see make_hedger)
     prefer_confident: bool = True  # confident values first in the greedy search (ours)
+    explore_hold: int = 1  # [steps] an exploratory push lasts this long (ours; JaqlParams)
 
     def __post_init__(self) -> None:
         if self.runs < 1 or self.evaluate_every < 1 or self.max_steps < 1:
@@ -63,6 +64,7 @@ class LineCarProtocol:
             raise ValueError(f"epsilon must be in [0, 1], got {self.epsilon}; e.g. --epsilon 0.1")
         if not self.sigma >= 0:
             raise ValueError(f"sigma must be >= 0 [m/s^2], got {self.sigma}; e.g. --sigma 0.1")
+        check_explore_hold(self.explore_hold, "--explore-hold 5")
 
 
 LINE_CAR_HEDGER: dict[str, Any] = {"bandwidth_cv_radius": True}
@@ -119,7 +121,9 @@ def make_agent(hedger: Hedger, env: LineCarEnv, protocol: LineCarProtocol, seed:
         env.action_space.low,
         env.action_space.high,
         np.random.default_rng(seed),
-        JaqlParams(epsilon=protocol.epsilon, sigma=protocol.sigma),
+        JaqlParams(
+            epsilon=protocol.epsilon, sigma=protocol.sigma, explore_hold=protocol.explore_hold
+        ),
     )
 
 
@@ -204,6 +208,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="exploration noise on the greedy action [m/s^2]",
     )
     parser.add_argument(
+        "--explore-hold",
+        type=int,
+        default=LineCarProtocol.explore_hold,
+        help="steps an exploratory push lasts (ours; 1 draws a fresh one at every "
+        "exploratory step, as the dissertation does)",
+    )
+    parser.add_argument(
         "--prefer-confident",
         action=argparse.BooleanOptionalAction,
         default=LineCarProtocol.prefer_confident,
@@ -224,12 +235,13 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         prefer_confident=args.prefer_confident,
         epsilon=args.epsilon,
         sigma=args.sigma,
+        explore_hold=args.explore_hold,
     )
     start = time.perf_counter()
     print(
         f"line-car, {args.seeds} seed(s) x {args.runs} training runs, k = {protocol.k}, "
         f"prefer_confident {protocol.prefer_confident}, epsilon {protocol.epsilon}, "
-        f"sigma {protocol.sigma}",
+        f"sigma {protocol.sigma}, exploration held {protocol.explore_hold} step(s)",
         flush=True,
     )
     with ProcessPoolExecutor(max_workers=args.workers) as pool:

@@ -312,6 +312,7 @@ def test_line_car_k_below_the_inputs_plus_two_is_refused():
         ({"epsilon": -0.1}, "epsilon must be in \\[0, 1\\], got -0.1"),
         ({"sigma": -1.0}, "sigma must be >= 0 \\[m/s\\^2\\], got -1.0; e.g. --sigma 0.1"),
         ({"sigma": float("nan")}, "sigma must be >= 0"),
+        ({"explore_hold": 0}, "explore_hold must be a whole number .* --explore-hold 5"),
     ],
 )
 def test_line_car_bad_exploration_is_refused(settings, message):
@@ -324,11 +325,12 @@ def test_line_car_exploration_options_reach_the_protocol(tmp_path):
     # under that protocol: a bench that dropped the options would run epsilon 0.1.
     path = tmp_path / "line.json"
     argv = ["bench", "line-car", "--runs", "2", "--evaluate-every", "2", "--seeds", "1"]
-    options = ["--epsilon", "0.6", "--sigma", "0.7", "--workers", "1", "--json", str(path)]
-    assert main([*argv, *options]) == 0
+    options = ["--epsilon", "0.6", "--sigma", "0.7", "--explore-hold", "3", "--workers", "1"]
+    assert main([*argv, *options, "--json", str(path)]) == 0
     figures = json.loads(path.read_text())
-    assert (figures["config"]["epsilon"], figures["config"]["sigma"]) == (0.6, 0.7)
-    explored = LineCarProtocol(runs=2, evaluate_every=2, epsilon=0.6, sigma=0.7)
+    config = figures["config"]
+    assert (config["epsilon"], config["sigma"], config["explore_hold"]) == (0.6, 0.7, 3)
+    explored = LineCarProtocol(runs=2, evaluate_every=2, epsilon=0.6, sigma=0.7, explore_hold=3)
     assert figures["final_rewards"] == [run_seed(0, explored)[-1]["reward"]]
 
 
