@@ -271,6 +271,28 @@ def test_held_exploration_row_is_the_json() -> None:
     assert "every evaluation from run 80 on" in row
 
 
+def test_held_exploration_on_seeds_10_to_19_is_the_json() -> None:
+    name = f"{SHIFT}-target-lambda-hold-seeds10-19"
+    config = bench(name)["config"]
+    assert (config["first_seed"], config["seeds"], config["explore_hold"]) == (10, 10, 10)
+    last = curve_point(name, 500)
+    row = next(line for line in README.splitlines() if "--explore-hold 10`) |" in line)
+    expected = f"{last['success']:.1f} % success, {last['steps']:.1f} steps, reward "
+    assert expected + f"{interval(last, 'reward', 2)} at run 500" in row
+    finals = [seed[-1] for seed in bench(name)["seeds"]]
+    rewards, steps = [f["reward"] for f in finals], [f["steps"] for f in finals]
+    spread = f"every seed {min(rewards):.2f}-{max(rewards):.2f}, {min(steps):.1f}-{max(steps):.1f}"
+    assert spread in row
+    met = [
+        p["runs"]
+        for p in bench(name)["curve"]
+        if p["success"] >= 95 and p["steps"] <= 71 and p["reward"] >= 0.46
+    ]
+    assert met == list(range(90, 501, 10)) and "every figure met from run 90 on" in row
+    text = " ".join(RESULTS.split())
+    assert f"{interval(last, 'success', 1)} % success, {interval(last, 'steps', 1)} steps" in text
+
+
 def test_regret_excess_figures_are_the_json() -> None:
     plain = bench("mountain-car-regret-lambda")["checkpoints"][-1]
     held = bench("mountain-car-regret-lambda-hold")["checkpoints"][-1]
