@@ -238,10 +238,7 @@ def test_lambda_return_row_is_the_json() -> None:
 def test_lambda_meets_every_target_at_the_runs_the_readme_names() -> None:
     at = {p["runs"]: p for p in bench(f"{SHIFT}-target-lambda")["curve"]}
 
-    def meets(point: dict) -> bool:  # issue 4's figure 1: >= 95 %, <= 71 steps, >= 0.46
-        return point["success"] >= 95 and point["steps"] <= 71 and point["reward"] >= 0.46
-
-    assert [runs for runs, point in at.items() if meets(point)] == [100, 130, 140, 150, 180]
+    assert runs_meeting_the_targets(f"{SHIFT}-target-lambda") == [100, 130, 140, 150, 180]
     row = next(
         line for line in README.splitlines() if "hedger-shift-target --trace-decay 0.9`" in line
     )
@@ -250,24 +247,37 @@ def test_lambda_meets_every_target_at_the_runs_the_readme_names() -> None:
     assert f"{best['success']:.1f} %, {best['steps']:.1f} steps, reward {best['reward']:.2f}" in row
 
 
-def test_held_exploration_row_is_the_json() -> None:
-    name = f"{SHIFT}-target-lambda-hold"
-    config = bench(name)["config"]
-    assert (config["trace_decay"], config["explore_hold"]) == (0.9, 10)
-    assert (config["epsilon"], config["sigma"], config["seeds"]) == (0.3, 1.0, 10)
-    last = curve_point(name, 500)
+def runs_meeting_the_targets(name: str) -> list[int]:
+    """Evaluations meeting issue 4's figure 1: >= 95 % success, <= 71 steps, reward >= 0.46."""
+    return [
+        p["runs"]
+        for p in bench(name)["curve"]
+        if p["success"] >= 95 and p["steps"] <= 71 and p["reward"] >= 0.46
+    ]
+
+
+def check_held_row(name: str) -> tuple[str, dict, list[dict]]:
+    """The held-exploration README row quotes this bench's run 500 and its seeds' spread;
+    returns the row, that point and the seeds' final points."""
     row = next(line for line in README.splitlines() if "--explore-hold 10`) |" in line)
+    last = curve_point(name, 500)
     expected = f"{last['success']:.1f} % success, {last['steps']:.1f} steps, reward "
     assert expected + f"{interval(last, 'reward', 2)} at run 500" in row
     finals = [seed[-1] for seed in bench(name)["seeds"]]
     rewards, steps = [f["reward"] for f in finals], [f["steps"] for f in finals]
     spread = f"every seed {min(rewards):.2f}-{max(rewards):.2f}, {min(steps):.1f}-{max(steps):.1f}"
-    assert spread in row and all(f["success"] == 100.0 for f in finals)
-    at = {p["runs"]: p for p in bench(name)["curve"]}
-    met = [
-        r for r, p in at.items() if p["success"] >= 95 and p["steps"] <= 71 and p["reward"] >= 0.46
-    ]
-    assert met == list(range(80, 501, 10))
+    assert spread in row
+    return row, last, finals
+
+
+def test_held_exploration_row_is_the_json() -> None:
+    name = f"{SHIFT}-target-lambda-hold"
+    config = bench(name)["config"]
+    assert (config["trace_decay"], config["explore_hold"]) == (0.9, 10)
+    assert (config["epsilon"], config["sigma"], config["seeds"]) == (0.3, 1.0, 10)
+    row, _, finals = check_held_row(name)
+    assert all(f["success"] == 100.0 for f in finals)
+    assert runs_meeting_the_targets(name) == list(range(80, 501, 10))
     assert "every evaluation from run 80 on" in row
 
 
@@ -275,20 +285,9 @@ def test_held_exploration_on_seeds_10_to_19_is_the_json() -> None:
     name = f"{SHIFT}-target-lambda-hold-seeds10-19"
     config = bench(name)["config"]
     assert (config["first_seed"], config["seeds"], config["explore_hold"]) == (10, 10, 10)
-    last = curve_point(name, 500)
-    row = next(line for line in README.splitlines() if "--explore-hold 10`) |" in line)
-    expected = f"{last['success']:.1f} % success, {last['steps']:.1f} steps, reward "
-    assert expected + f"{interval(last, 'reward', 2)} at run 500" in row
-    finals = [seed[-1] for seed in bench(name)["seeds"]]
-    rewards, steps = [f["reward"] for f in finals], [f["steps"] for f in finals]
-    spread = f"every seed {min(rewards):.2f}-{max(rewards):.2f}, {min(steps):.1f}-{max(steps):.1f}"
-    assert spread in row
-    met = [
-        p["runs"]
-        for p in bench(name)["curve"]
-        if p["success"] >= 95 and p["steps"] <= 71 and p["reward"] >= 0.46
-    ]
-    assert met == list(range(90, 501, 10)) and "every figure met from run 90 on" in row
+    row, last, _ = check_held_row(name)
+    assert runs_meeting_the_targets(name) == list(range(90, 501, 10))
+    assert "every figure met from run 90 on" in row
     text = " ".join(RESULTS.split())
     assert f"{interval(last, 'success', 1)} % success, {interval(last, 'steps', 1)} steps" in text
 
@@ -325,11 +324,7 @@ def test_explore_less_row_is_the_json() -> None:
     row = next(line for line in README.splitlines() if "--epsilon 0.1 --sigma 0.5`" in line)
     expected = f"{last['success']:.1f} % success, {last['steps']:.1f} steps, reward "
     assert expected + f"{interval(last, 'reward', 2)} at run 500" in row
-    at = {p["runs"]: p for p in bench(name)["curve"]}
-    met = [
-        r for r, p in at.items() if p["success"] >= 95 and p["steps"] <= 71 and p["reward"] >= 0.46
-    ]
-    assert met == [130, *range(180, 261, 10), 300]
+    assert runs_meeting_the_targets(name) == [130, *range(180, 261, 10), 300]
     assert "hold at runs 130, 180-260 and 300" in " ".join(RESULTS.split())
 
 

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from learner.experiments.benches import Bench
+from learner.experiments.evaluation import EvaluationResult, steps_to_goal
 from learner.experiments.mountain_car import (
     ALL_LEARNERS,
     MountainCarProtocol,
@@ -189,8 +190,8 @@ def compare_with_optimum(
 def excess_steps(trace: GreedyTrace, optimum_runs: OptimumRuns) -> dict[str, Any]:
     """Each start's counted steps (a failure counts all 200) over the optimum's from the same
     start: their quantiles, the share of starts with an extra swing, and the worst starts."""
-    counted = np.where(trace.success > 0, trace.steps - 1, trace.steps)  # steps_to_goal
-    excess = counted - optimum_runs.steps
+    evaluated = EvaluationResult(trace.totals, trace.steps, trace.success > 0)
+    excess = steps_to_goal(evaluated) - optimum_runs.steps
     worst = np.argsort(-excess, kind="stable")[:WORST_STARTS]
     return {
         "mean": float(excess.mean()),
