@@ -351,6 +351,30 @@ def test_lambda_figure_7_7_is_the_compare_of_the_two_jsons() -> None:
     assert f"success (p = {p[(10, 'success')]:.3f} and {p[(20, 'success')]:.3f})" in text
 
 
+def test_held_figure_7_7_is_the_compare_of_the_two_jsons() -> None:
+    from learner.experiments.compare import compare
+
+    held, lwa = bench(f"{SHIFT}-target-lambda-hold"), bench("mountain-car-lwa-lambda-hold")
+    assert (lwa["config"]["trace_decay"], lwa["config"]["explore_hold"]) == (0.9, 10)
+    rows = compare(held, lwa, [10, 20], ("h", "l"))
+    found = {(r["runs"], r["metric"]): r for r in rows}
+    text = " ".join(RESULTS.split())
+    reward = found[(20, "reward")]
+    both = f"{reward['better_mean']:.2f} against {reward['worse_mean']:.2f}"
+    assert f"({both}, p = {reward['p']:.3f})" in text
+    assert reward["p"] < 0.05 and found[(10, "reward")]["p"] > 0.05
+    steps, success = found[(10, "steps")], found[(10, "success")]
+    assert steps["p"] > 0.5 and success["p"] > 0.5  # worse, not better
+    lwa_at_10 = f"{steps['worse_mean']:.1f} and {success['worse_mean']:.1f} %"
+    assert (
+        f"({steps['better_mean']:.1f} steps and {success['better_mean']:.1f} % against LWA's {lwa_at_10})"
+        in text
+    )
+    late = f"(p = {found[(20, 'steps')]['p']:.2f} and {found[(20, 'success')]['p']:.2f})"
+    assert late in text
+    assert f"(p = {reward['p']:.3f})" in README
+
+
 LONG_TARGET = ("seeds-0-1", "seeds-2-5")  # hedger-shift-target to 1000 runs, two bench runs
 
 
