@@ -366,10 +366,8 @@ def test_held_figure_7_7_is_the_compare_of_the_two_jsons() -> None:
     steps, success = found[(10, "steps")], found[(10, "success")]
     assert steps["p"] > 0.5 and success["p"] > 0.5  # worse, not better
     lwa_at_10 = f"{steps['worse_mean']:.1f} and {success['worse_mean']:.1f} %"
-    assert (
-        f"({steps['better_mean']:.1f} steps and {success['better_mean']:.1f} % against LWA's {lwa_at_10})"
-        in text
-    )
+    ours_at_10 = f"{steps['better_mean']:.1f} steps and {success['better_mean']:.1f} %"
+    assert f"({ours_at_10} against LWA's {lwa_at_10})" in text
     late = f"(p = {found[(20, 'steps')]['p']:.2f} and {found[(20, 'success')]['p']:.2f})"
     assert late in text
     assert f"(p = {reward['p']:.3f})" in README
