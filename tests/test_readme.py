@@ -41,6 +41,7 @@ def curve_point(name: str, runs: int) -> dict:
         "mountain-car-hedger-shift-target",
         "mountain-car-hedger-shift-target-lambda",
         "mountain-car-hedger-shift-target-lambda-hold",
+        "mountain-car-hedger-shift-target-a0.5-lambda-hold",
         "mountain-car-hedger-lambda",
     ],
 )
@@ -371,6 +372,25 @@ def test_held_figure_7_7_is_the_compare_of_the_two_jsons() -> None:
     late = f"(p = {found[(20, 'steps')]['p']:.2f} and {found[(20, 'success')]['p']:.2f})"
     assert late in text
     assert f"(p = {reward['p']:.3f})" in README
+
+
+def test_half_action_weight_figure_7_7_is_the_compare_of_the_two_jsons() -> None:
+    from learner.experiments.compare import compare
+
+    half, lwa = bench(f"{SHIFT}-target-a0.5-lambda-hold"), bench("mountain-car-lwa-lambda-hold")
+    assert half["config"]["learner"] == "hedger-shift-target-a0.5"
+    for config in (half["config"], lwa["config"]):
+        assert (config["trace_decay"], config["explore_hold"]) == (0.9, 10)
+    found = {(r["runs"], r["metric"]): r for r in compare(half, lwa, [10, 20], ("h", "l"))}
+    text = " ".join(RESULTS.split())
+    for runs in (10, 20):
+        reward = found[(runs, "reward")]
+        both = f"{reward['better_mean']:.2f} against {reward['worse_mean']:.2f}"
+        assert f"{both} at run {runs} (p = {reward['p']:.2g})" in text
+        assert reward["p"] < 0.05
+        assert found[(runs, "steps")]["p"] > 0.05 and found[(runs, "success")]["p"] > 0.05
+    p = f"(p = {found[(10, 'reward')]['p']:.2g} and {found[(20, 'reward')]['p']:.2g})"
+    assert p in " ".join(README.split())
 
 
 LONG_TARGET = ("seeds-0-1", "seeds-2-5")  # hedger-shift-target to 1000 runs, two bench runs

@@ -329,6 +329,24 @@ LEARNERS: dict[str, dict[str, Any]] = {
         "smoothing_shift": True,
         "shift_stops_at_target": True,
     },
+    # hedger-shift-target with the action weighted 0.5 instead of 0.1 (ours; docs/RESULTS.md,
+    # "Figure 7.7 with the action weighted 0.5"). Weighted 0.1, a neighbourhood spans every
+    # force, and phase two's first runs move the demonstrated values of all of them at
+    # once: with lambda-returns and held exploration success dips from 91.6 % after the
+    # demonstrations to 70.9 % at run 10. Chosen on seeds 100-103 x 20 runs (those
+    # additions on, against LWA with the same): at runs 10 and 20 the action weighted 0.1
+    # gave 73 % and 89 % success, 0.3 gave 90 % and 90 %, 0.5 gave 94 % and 92 % with
+    # rewards 0.16 and 0.29, 1.0 gave 99 % but reward 0.01 at run 10, and 3.0 hit the wall
+    # on half the starts (reward -0.14). On seeds 0-9 only its reward beats LWA's early
+    # (87.4 % success at run 10, against LWA's 90.8 %); it meets table 7.2 from run 120.
+    "hedger-shift-target-a0.5": {
+        "input_weights": (1.0, 4.0, 0.5),
+        "k": 30,
+        "prefer_confident": True,
+        "auto_bandwidth": False,
+        "smoothing_shift": True,
+        "shift_stops_at_target": True,
+    },
     # An earlier stop's ablation (jaql bench ablation, 20 runs, then k = 15) found automatic
     # bandwidth worse; rerun on the learner above it finds no difference. This variant keeps
     # that stop's HEDGER (k = 15, the action weighted 3) with the fixed bandwidth (0.15 in

@@ -1,6 +1,7 @@
 """Section 7.1's baselines (tabular Q, CMAC, LWA) against hand computations and easy targets."""
 
 import argparse
+import dataclasses
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
@@ -360,6 +361,16 @@ def test_make_value_function_builds_each_learner(name, kind):
     assert isinstance(model, kind)
     assert (model.params.alpha, model.params.gamma) == (0.3, 0.95)
     np.testing.assert_allclose(model.state_low, [-1.2, -0.07])
+
+
+def test_the_half_action_weight_variant_is_shift_target_but_for_the_action_weight():
+    # Figure 7.7's learner must differ from the one its comparison rows start from only in
+    # the weight chosen for it (docs/RESULTS.md).
+    protocol = MountainCarProtocol()
+    half = make_value_function("hedger-shift-target-a0.5", MountainCarEnv(), protocol).params
+    base = make_value_function("hedger-shift-target", MountainCarEnv(), protocol).params
+    assert half.input_weights == (1.0, 4.0, 0.5)
+    assert dataclasses.replace(half, input_weights=base.input_weights) == base
 
 
 def test_make_value_function_refuses_an_unknown_name():
