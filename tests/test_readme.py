@@ -42,6 +42,7 @@ def curve_point(name: str, runs: int) -> dict:
         "mountain-car-hedger-shift-target-lambda",
         "mountain-car-hedger-shift-target-lambda-hold",
         "mountain-car-hedger-shift-target-a0.5-lambda-hold",
+        "mountain-car-hedger-shift-target-a0.5-lambda-hold-seeds10-19",
         "mountain-car-hedger-lambda",
     ],
 )
@@ -374,6 +375,19 @@ def test_held_figure_7_7_is_the_compare_of_the_two_jsons() -> None:
     assert f"(p = {reward['p']:.3f})" in README
 
 
+def early_rewards_are_better_as_stated(rows: list[dict]) -> dict[tuple[int, str], dict]:
+    """compare()'s rows by (runs, metric), once RESULTS is found to state each early reward
+    test as "<ours> against <LWA's> at run r (p = ...)" and each is significant."""
+    found = {(r["runs"], r["metric"]): r for r in rows}
+    text = " ".join(RESULTS.split())
+    for runs in (10, 20):
+        reward = found[(runs, "reward")]
+        both = f"{reward['better_mean']:.2f} against {reward['worse_mean']:.2f}"
+        assert f"{both} at run {runs} (p = {reward['p']:.2g})" in text
+        assert reward["p"] < 0.05
+    return found
+
+
 def test_half_action_weight_figure_7_7_is_the_compare_of_the_two_jsons() -> None:
     from learner.experiments.compare import compare
 
@@ -381,16 +395,36 @@ def test_half_action_weight_figure_7_7_is_the_compare_of_the_two_jsons() -> None
     assert half["config"]["learner"] == "hedger-shift-target-a0.5"
     for config in (half["config"], lwa["config"]):
         assert (config["trace_decay"], config["explore_hold"]) == (0.9, 10)
-    found = {(r["runs"], r["metric"]): r for r in compare(half, lwa, [10, 20], ("h", "l"))}
-    text = " ".join(RESULTS.split())
+    found = early_rewards_are_better_as_stated(compare(half, lwa, [10, 20], ("h", "l")))
     for runs in (10, 20):
-        reward = found[(runs, "reward")]
-        both = f"{reward['better_mean']:.2f} against {reward['worse_mean']:.2f}"
-        assert f"{both} at run {runs} (p = {reward['p']:.2g})" in text
-        assert reward["p"] < 0.05
         assert found[(runs, "steps")]["p"] > 0.05 and found[(runs, "success")]["p"] > 0.05
     p = f"(p = {found[(10, 'reward')]['p']:.2g} and {found[(20, 'reward')]['p']:.2g})"
     assert p in " ".join(README.split())
+
+
+def test_half_action_weight_figure_7_7_pooled_over_20_seeds_is_the_compare() -> None:
+    from learner.experiments.compare import compare, pool
+
+    half = [f"{SHIFT}-target-a0.5-lambda-hold", f"{SHIFT}-target-a0.5-lambda-hold-seeds10-19"]
+    lwa = ["mountain-car-lwa-lambda-hold", "mountain-car-lwa-lambda-hold-seeds10-19"]
+    sides = [pool([bench(name) for name in side], side) for side in (half, lwa)]
+    rows = compare(*sides, [10, 20], ("h", "l"))
+    assert all(row["seeds"] == [20, 20] for row in rows)
+    found = early_rewards_are_better_as_stated(rows)
+    text = " ".join(RESULTS.split())
+    steps = [found[(runs, "steps")] for runs in (10, 20)]
+    success = [found[(runs, "success")] for runs in (10, 20)]
+    assert all(0.05 < row["p"] < 0.5 for row in steps + success)  # ahead, not significant
+    cells = [
+        f"Steps: {steps[0]['better_mean']:.1f} against {steps[0]['worse_mean']:.1f} "
+        f"(p = {steps[0]['p']:.2g}) and {steps[1]['better_mean']:.1f} against "
+        f"{steps[1]['worse_mean']:.1f} (p = {steps[1]['p']:.2g})",
+        f"Success: {success[0]['better_mean']:.1f} % against {success[0]['worse_mean']:.1f} % "
+        f"(p = {success[0]['p']:.2g}) and {success[1]['better_mean']:.1f} % against "
+        f"{success[1]['worse_mean']:.1f} % (p = {success[1]['p']:.2g})",
+    ]
+    for cell in cells:
+        assert cell in text
 
 
 LONG_TARGET = ("seeds-0-1", "seeds-2-5")  # hedger-shift-target to 1000 runs, two bench runs

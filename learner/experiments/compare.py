@@ -62,9 +62,77 @@ def compare(
     return rows
 
 
+POOLED_FREELY = ("seeds", "first_seed", "workers", "evaluation_workers", "runs")
+"""Config keys that may differ between bench runs pooled on one side: which seeds ran, how
+many processes ran them, and how far (an evaluation asked for must be in every run)."""
+
+
+def seed_numbers(figures: dict[str, Any], name: str) -> range:
+    """The seeds a bench run's per-seed curves belong to, from its config."""
+    config = figures.get("config", {})
+    if not {"seeds", "first_seed"} <= config.keys():
+        raise ValueError(
+            f"{name} does not say which seeds it ran (config.seeds and config.first_seed); "
+            "pool only the --json of learning benches with --first-seed"
+        )
+    return range(config["first_seed"], config["first_seed"] + config["seeds"])
+
+
+def pool(runs: list[dict[str, Any]], names: list[str]) -> dict[str, Any]:
+    """Several bench runs of one learner as one: their per-seed curves, in the given order.
+    ValueError unless they ran the same learner and protocol on seeds that do not overlap."""
+    first = runs[0]
+    if len(runs) == 1:
+        return first
+    setting = {k: v for k, v in first.get("config", {}).items() if k not in POOLED_FREELY}
+    seen: dict[int, str] = {}
+    for figures, name in zip(runs, names, strict=True):
+        if not figures.get("seeds"):
+            raise ValueError(f"{name} has no per-seed curves; pass the --json of a learning bench")
+        other = {k: v for k, v in figures.get("config", {}).items() if k not in POOLED_FREELY}
+        if other != setting:
+            differ = sorted(
+                k for k in setting.keys() | other.keys() if setting.get(k) != other.get(k)
+            )
+            raise ValueError(
+                f"{name} ran another setting than {names[0]} ({', '.join(differ)} differ); "
+                "pool only bench runs of one learner and protocol"
+            )
+        numbers = seed_numbers(figures, name)
+        if len(numbers) != len(figures["seeds"]):
+            raise ValueError(
+                f"{name} has {len(figures['seeds'])} per-seed curves where its config says "
+                f"{len(numbers)} seeds; pass the --json as the bench wrote it"
+            )
+        for seed in numbers:
+            if seed in seen:
+                raise ValueError(
+                    f"seed {seed} is in both {seen[seed]} and {name}; pool runs of different seeds"
+                )
+            seen[seed] = name
+    curves = [curve for figures in runs for curve in figures["seeds"]]
+    return {"seeds": curves, "config": {**setting, "seed_numbers": list(seen)}}
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("better", type=Path, help="--json of the learner expected to be better")
     parser.add_argument("worse", type=Path, help="--json of the learner it is compared with")
+    parser.add_argument(
+        "--better-also",
+        type=Path,
+        nargs="+",
+        default=[],
+        metavar="JSON",
+        help="more bench runs of the better side's learner on other seeds, pooled with it",
+    )
+    parser.add_argument(
+        "--worse-also",
+        type=Path,
+        nargs="+",
+        default=[],
+        metavar="JSON",
+        help="more bench runs of the worse side's learner on other seeds, pooled with it",
+    )
     parser.add_argument("--at", type=int, nargs="+", default=[10, 20], help="phase-two runs")
     parser.add_argument("--alpha", type=float, default=0.05, help="significance level")
 
@@ -79,8 +147,10 @@ def _load(path: Path) -> dict[str, Any]:
 def run(args: argparse.Namespace) -> dict:
     if not 0 < args.alpha < 1:
         raise ValueError(f"--alpha must be in (0, 1), got {args.alpha}")
-    names = (str(args.better), str(args.worse))
-    rows = compare(_load(args.better), _load(args.worse), args.at, names)
+    sides = [[args.better, *args.better_also], [args.worse, *args.worse_also]]
+    better, worse = (pool([_load(p) for p in side], [str(p) for p in side]) for side in sides)
+    names = (" + ".join(map(str, sides[0])), " + ".join(map(str, sides[1])))
+    rows = compare(better, worse, args.at, names)
     print(f"one-sided Welch tests: {names[0]} better than {names[1]}")
     print(f"{'runs':>5s} {'metric':>12s} {'better':>9s} {'worse':>9s} {'seeds':>7s} {'p':>8s}")
     for row in rows:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from learner.experiments.compare import compare, one_sided_welch
+from learner.experiments.compare import compare, one_sided_welch, pool
 from server.cli import main
 
 
@@ -61,3 +61,48 @@ def test_the_command_line_writes_the_tests(tmp_path):
     written = json.loads(out.read_text())
     assert {row["runs"] for row in written["tests"]} == {10, 20}
     assert all(row["p"] < 0.05 for row in written["tests"])
+
+
+def bench_run(values_at_10, first_seed, learner="hedger", runs=20):
+    """figures() as a bench writes them: with the config naming the learner and the seeds."""
+    found = figures(values_at_10, values_at_10)
+    config = {"learner": learner, "trace_decay": 0.9, "seeds": len(values_at_10), "runs": runs}
+    return {**found, "config": {**config, "first_seed": first_seed, "workers": 2}}
+
+
+def test_pooled_runs_are_tested_as_one_sample():
+    rng = np.random.default_rng(1)
+    a, b, c = (rng.normal(mean, 0.3, 6) for mean in (1.0, 1.1, 0.8))
+    pooled = pool([bench_run(a, 0), bench_run(b, 6, runs=500)], ["a", "b"])
+    assert pooled["config"]["seed_numbers"] == list(range(12))
+    row = compare(pooled, bench_run(c, 0, "lwa"), [10], ("ab", "c"))[0]
+    assert row["seeds"] == [12, 6]
+    expected = stats.ttest_ind(np.r_[a, b], c, equal_var=False, alternative="greater").pvalue
+    assert row["p"] == pytest.approx(expected, rel=1e-12)
+
+
+def test_pooling_refuses_overlapping_seeds_other_settings_and_unnamed_seeds():
+    with pytest.raises(ValueError, match="seed 3 is in both a and b"):
+        pool([bench_run([1, 2, 3, 4], 0), bench_run([1, 2], 3)], ["a", "b"])
+    with pytest.raises(ValueError, match=r"b ran another setting than a \(learner differ\)"):
+        pool([bench_run([1, 2], 0), bench_run([1, 2], 2, "lwa")], ["a", "b"])
+    short = bench_run([1, 2], 2)
+    short["seeds"].pop()
+    with pytest.raises(ValueError, match="b has 1 per-seed curves where its config says 2"):
+        pool([bench_run([1, 2], 0), short], ["a", "b"])
+    with pytest.raises(ValueError, match="does not say which seeds it ran"):
+        pool([figures([1], [1]), figures([2], [2])], ["a", "b"])
+
+
+def test_the_command_line_pools_each_side(tmp_path):
+    paths = [tmp_path / f"{name}.json" for name in ("a", "a2", "b", "b2")]
+    sides = [bench_run([1.0, 1.2], 0), bench_run([0.9, 1.1], 2)]
+    sides += [bench_run([0.1, 0.3], 0, "lwa"), bench_run([0.2, 0.0], 2, "lwa")]
+    for path, found in zip(paths, sides, strict=True):
+        path.write_text(json.dumps(found))
+    out = tmp_path / "out.json"
+    a, a2, b, b2 = map(str, paths)
+    main(["bench", "compare", a, b, "--better-also", a2, "--worse-also", b2, "--json", str(out)])
+    written = json.loads(out.read_text())
+    assert all(row["seeds"] == [4, 4] for row in written["tests"])
+    assert written["better"] == f"{a} + {a2}"
