@@ -427,6 +427,26 @@ def test_half_action_weight_figure_7_7_pooled_over_20_seeds_is_the_compare() -> 
         assert cell in text
 
 
+def test_the_confirmatory_figure_7_7_run_is_the_compare_of_its_two_jsons() -> None:
+    from learner.experiments.compare import compare
+
+    half = bench(f"{SHIFT}-target-a0.5-lambda-hold-20-runs-seeds20-39")
+    lwa = bench("mountain-car-lwa-lambda-hold-seeds20-39")
+    for found in (half, lwa):
+        assert (found["config"]["first_seed"], found["config"]["seeds"]) == (20, 20)
+    rows = {(r["runs"], r["metric"]): r for r in compare(half, lwa, [10, 20], ("h", "l"))}
+    text = " ".join(RESULTS.split())
+    for metric, digits, unit in (("reward", 2, ""), ("steps", 1, ""), ("success", 1, " %")):
+        early, late = (rows[(runs, metric)] for runs in (10, 20))
+        assert early["p"] < 0.05 and late["p"] < 0.05
+        said = " and ".join(
+            f"{r['better_mean']:.{digits}f}{unit} against {r['worse_mean']:.{digits}f}{unit} "
+            f"(p = {r['p']:.2g})"
+            for r in (early, late)
+        )
+        assert f"{metric} {said}" in text
+
+
 LONG_TARGET = ("seeds-0-1", "seeds-2-5")  # hedger-shift-target to 1000 runs, two bench runs
 
 
