@@ -338,7 +338,8 @@ LEARNERS: dict[str, dict[str, Any]] = {
     # gave 73 % and 89 % success, 0.3 gave 90 % and 90 %, 0.5 gave 94 % and 92 % with
     # rewards 0.16 and 0.29, 1.0 gave 99 % but reward 0.01 at run 10, and 3.0 hit the wall
     # on half the starts (reward -0.14). On seeds 0-9 only its reward beats LWA's early
-    # (87.4 % success at run 10, against LWA's 90.8 %); it meets table 7.2 from run 120.
+    # (87.4 % success at run 10, against LWA's 90.8 %); on fresh seeds 20-39, a test fixed
+    # before it ran, all three do at runs 10 and 20. It meets table 7.2 from run 120.
     "hedger-shift-target-a0.5": {
         "input_weights": (1.0, 4.0, 0.5),
         "k": 30,
