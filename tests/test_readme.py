@@ -9,12 +9,15 @@ from pathlib import Path
 
 import pytest
 
+from learner.experiments.compare import compare, pool
 from learner.experiments.statistics import mean_ci
 
 MEASURES = ("reward", "steps", "success")
 ROOT = Path(__file__).resolve().parent.parent
 README = (ROOT / "README.md").read_text(encoding="utf-8")
 RESULTS = (ROOT / "docs" / "RESULTS.md").read_text(encoding="utf-8")  # the full record
+RESULTS_FLAT = " ".join(RESULTS.split())  # one line: sentences wrap anywhere
+README_FLAT = " ".join(README.split())
 
 
 def bench(name: str) -> dict:
@@ -258,10 +261,11 @@ def runs_meeting_the_targets(name: str) -> list[int]:
     ]
 
 
-def check_held_row(name: str) -> tuple[str, dict, list[dict]]:
-    """The held-exploration README row quotes this bench's run 500 and its seeds' spread;
-    returns the row, that point and the seeds' final points."""
-    row = next(line for line in README.splitlines() if "--explore-hold 10`) |" in line)
+def check_held_row(name: str, learner: str = "hedger-shift-target") -> tuple[str, dict, list[dict]]:
+    """The README row of learner with held exploration quotes this bench's run 500 and its
+    seeds' spread; returns the row, that point and the seeds' final points."""
+    command = f"--learner {learner} --trace-decay 0.9 --explore-hold 10`)"
+    row = next(line for line in README.splitlines() if command in line)
     last = curve_point(name, 500)
     expected = f"{last['success']:.1f} % success, {last['steps']:.1f} steps, reward "
     assert expected + f"{interval(last, 'reward', 2)} at run 500" in row
@@ -290,8 +294,24 @@ def test_held_exploration_on_seeds_10_to_19_is_the_json() -> None:
     row, last, _ = check_held_row(name)
     assert runs_meeting_the_targets(name) == list(range(90, 501, 10))
     assert "every figure met from run 90 on" in row
-    text = " ".join(RESULTS.split())
+    text = RESULTS_FLAT
     assert f"{interval(last, 'success', 1)} % success, {interval(last, 'steps', 1)} steps" in text
+
+
+def test_half_action_weight_row_is_the_json() -> None:
+    name, learner = f"{SHIFT}-target-a0.5-lambda-hold", "hedger-shift-target-a0.5"
+    assert bench(name)["config"]["learner"] == learner
+    row, _, _ = check_held_row(name, learner)
+    assert runs_meeting_the_targets(name) == list(range(120, 501, 10))
+    assert "every evaluation from run 120 on" in row
+    held_out = f"{name}-seeds10-19"
+    assert bench(held_out)["config"]["first_seed"] == 10
+    assert runs_meeting_the_targets(held_out) == list(range(120, 501, 10))
+    last = curve_point(held_out, 500)
+    expected = f"{last['success']:.1f} % success, {last['steps']:.1f} steps, reward "
+    assert (
+        expected + f"{interval(last, 'reward', 2)} at run 500, every figure met from run 120" in row
+    )
 
 
 def test_regret_excess_figures_are_the_json() -> None:
@@ -299,7 +319,7 @@ def test_regret_excess_figures_are_the_json() -> None:
     held = bench("mountain-car-regret-lambda-hold")["checkpoints"][-1]
     assert plain["runs"] == held["runs"] == 500
     assert bench("mountain-car-regret-lambda-hold")["config"]["explore_hold"] == 10
-    text = " ".join(RESULTS.split())
+    text = RESULTS_FLAT
     excess, kept = plain["excess_steps"], held["excess_steps"]
     assert f"the median start takes {excess['quantiles']['50']:.0f} steps more" in text
     assert f"and {excess['extra_swing_share']:.0f} % of the starts take a whole extra swing" in text
@@ -327,7 +347,7 @@ def test_explore_less_row_is_the_json() -> None:
     expected = f"{last['success']:.1f} % success, {last['steps']:.1f} steps, reward "
     assert expected + f"{interval(last, 'reward', 2)} at run 500" in row
     assert runs_meeting_the_targets(name) == [130, *range(180, 261, 10), 300]
-    assert "hold at runs 130, 180-260 and 300" in " ".join(RESULTS.split())
+    assert "hold at runs 130, 180-260 and 300" in RESULTS_FLAT
 
 
 def test_plain_hedger_lambda_row_is_the_json() -> None:
@@ -340,27 +360,23 @@ def test_plain_hedger_lambda_row_is_the_json() -> None:
 
 
 def test_lambda_figure_7_7_is_the_compare_of_the_two_jsons() -> None:
-    from learner.experiments.compare import compare
-
     rows = compare(
         bench("mountain-car-hedger-lambda"), bench("mountain-car-lwa-lambda"), [10, 20], ("h", "l")
     )
     p = {(r["runs"], r["metric"]): r["p"] for r in rows}
     assert max(p[(runs, m)] for runs in (10, 20) for m in ("steps", "success")) <= 0.025
     assert min(p[(10, "reward")], p[(20, "reward")]) > 0.05  # not better in reward
-    text = " ".join(RESULTS.split())
+    text = RESULTS_FLAT
     assert f"steps (p = {p[(10, 'steps')]:.4f} and {p[(20, 'steps')]:.4f})" in text
     assert f"success (p = {p[(10, 'success')]:.3f} and {p[(20, 'success')]:.3f})" in text
 
 
 def test_held_figure_7_7_is_the_compare_of_the_two_jsons() -> None:
-    from learner.experiments.compare import compare
-
     held, lwa = bench(f"{SHIFT}-target-lambda-hold"), bench("mountain-car-lwa-lambda-hold")
     assert (lwa["config"]["trace_decay"], lwa["config"]["explore_hold"]) == (0.9, 10)
     rows = compare(held, lwa, [10, 20], ("h", "l"))
     found = {(r["runs"], r["metric"]): r for r in rows}
-    text = " ".join(RESULTS.split())
+    text = RESULTS_FLAT
     reward = found[(20, "reward")]
     both = f"{reward['better_mean']:.2f} against {reward['worse_mean']:.2f}"
     assert f"({both}, p = {reward['p']:.3f})" in text
@@ -379,7 +395,7 @@ def early_rewards_are_better_as_stated(rows: list[dict]) -> dict[tuple[int, str]
     """compare()'s rows by (runs, metric), once RESULTS is found to state each early reward
     test as "<ours> against <LWA's> at run r (p = ...)" and each is significant."""
     found = {(r["runs"], r["metric"]): r for r in rows}
-    text = " ".join(RESULTS.split())
+    text = RESULTS_FLAT
     for runs in (10, 20):
         reward = found[(runs, "reward")]
         both = f"{reward['better_mean']:.2f} against {reward['worse_mean']:.2f}"
@@ -389,8 +405,6 @@ def early_rewards_are_better_as_stated(rows: list[dict]) -> dict[tuple[int, str]
 
 
 def test_half_action_weight_figure_7_7_is_the_compare_of_the_two_jsons() -> None:
-    from learner.experiments.compare import compare
-
     half, lwa = bench(f"{SHIFT}-target-a0.5-lambda-hold"), bench("mountain-car-lwa-lambda-hold")
     assert half["config"]["learner"] == "hedger-shift-target-a0.5"
     for config in (half["config"], lwa["config"]):
@@ -399,19 +413,17 @@ def test_half_action_weight_figure_7_7_is_the_compare_of_the_two_jsons() -> None
     for runs in (10, 20):
         assert found[(runs, "steps")]["p"] > 0.05 and found[(runs, "success")]["p"] > 0.05
     p = f"(p = {found[(10, 'reward')]['p']:.2g} and {found[(20, 'reward')]['p']:.2g})"
-    assert p in " ".join(README.split())
+    assert p in README_FLAT
 
 
 def test_half_action_weight_figure_7_7_pooled_over_20_seeds_is_the_compare() -> None:
-    from learner.experiments.compare import compare, pool
-
     half = [f"{SHIFT}-target-a0.5-lambda-hold", f"{SHIFT}-target-a0.5-lambda-hold-seeds10-19"]
     lwa = ["mountain-car-lwa-lambda-hold", "mountain-car-lwa-lambda-hold-seeds10-19"]
     sides = [pool([bench(name) for name in side], side) for side in (half, lwa)]
     rows = compare(*sides, [10, 20], ("h", "l"))
     assert all(row["seeds"] == [20, 20] for row in rows)
     found = early_rewards_are_better_as_stated(rows)
-    text = " ".join(RESULTS.split())
+    text = RESULTS_FLAT
     steps = [found[(runs, "steps")] for runs in (10, 20)]
     success = [found[(runs, "success")] for runs in (10, 20)]
     assert all(0.05 < row["p"] < 0.5 for row in steps + success)  # ahead, not significant
@@ -428,14 +440,12 @@ def test_half_action_weight_figure_7_7_pooled_over_20_seeds_is_the_compare() -> 
 
 
 def test_the_confirmatory_figure_7_7_run_is_the_compare_of_its_two_jsons() -> None:
-    from learner.experiments.compare import compare
-
     half = bench(f"{SHIFT}-target-a0.5-lambda-hold-20-runs-seeds20-39")
     lwa = bench("mountain-car-lwa-lambda-hold-seeds20-39")
     for found in (half, lwa):
         assert (found["config"]["first_seed"], found["config"]["seeds"]) == (20, 20)
     rows = {(r["runs"], r["metric"]): r for r in compare(half, lwa, [10, 20], ("h", "l"))}
-    text = " ".join(RESULTS.split())
+    text = RESULTS_FLAT
     for metric, digits, unit in (("reward", 2, ""), ("steps", 1, ""), ("success", 1, " %")):
         early, late = (rows[(runs, metric)] for runs in (10, 20))
         assert early["p"] < 0.05 and late["p"] < 0.05
@@ -472,13 +482,13 @@ def test_hedger_shift_target_at_1000_runs_is_the_json() -> None:
         f"reward {reward[0]:.2f} ± {reward[1]:.2f}, {steps[0]:.1f} ± {steps[1]:.1f} steps, "
         f"{success[0]:.1f} ± {success[1]:.1f} %"
     )
-    assert summary in " ".join(RESULTS.split())
+    assert summary in RESULTS_FLAT
     assert f"reward {reward[0]:.2f} ± {reward[1]:.2f} at run 1000" in README
 
 
 def test_line_car_store_figures_are_the_json() -> None:
     both = bench("line-car-store")["summary"]["both_on_track"]
-    readme, results = " ".join(README.split()), " ".join(RESULTS.split())  # across line breaks
+    readme, results = README_FLAT, RESULTS_FLAT  # across line breaks
     figure = f"total {both['q_star_mean']:.2f}"
     assert figure in readme and figure in results
     assert f"{both['learned_mean']:.2f} with their learned values" in results
