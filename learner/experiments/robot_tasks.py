@@ -175,10 +175,21 @@ class RobotProtocol:
     sigma: float = 0.03  # [action units] exploration noise: 7.3's variance 0.001, 7.4's 0.03
     trace_decay: float = 0.0  # lambda-returns along the reverse cache (ours; JaqlParams)
     explore_hold: int = 1  # [steps] an exploratory push lasts this long (ours; JaqlParams)
+    example_noise: float = 0.0  # corridor: the example policy's turn noise (ours; sigma)
 
     def __post_init__(self) -> None:
         check_trace_decay(self.trace_decay, "--trace-decay 0.9")
         check_explore_hold(self.explore_hold, "--explore-hold 5")
+        if not (np.isfinite(self.example_noise) and self.example_noise >= 0):
+            raise ValueError(
+                f"example_noise must be a finite standard deviation >= 0 (0: 7.3.1's policy, "
+                f"e.g. --example-noise 0.3), got {self.example_noise}"
+            )
+        if self.example_noise and (self.task, self.phase_one) != ("corridor", "policy"):
+            raise ValueError(
+                f"example_noise {self.example_noise} perturbs the corridor's example policy "
+                f"only: use it with --phase-one policy, or leave it at 0"
+            )
         if self.task not in ("corridor", "obstacles"):
             raise ValueError(f"task must be 'corridor' or 'obstacles', got {self.task!r}")
         if self.phase_one not in PHASE_ONE_DRIVERS:
@@ -240,8 +251,9 @@ def corridor_setup(seed: int, protocol: RobotProtocol) -> Setup:
     env.reset(seed=seed)
     rng = np.random.default_rng(seed + SEED_STRIDE)
     if protocol.phase_one == "policy":
-        demonstrator: SuppliedPolicy = ProportionalCorridorController(rng)
-        supplied: SuppliedPolicy | None = ProportionalCorridorController(rng)
+        noise = protocol.example_noise
+        demonstrator: SuppliedPolicy = ProportionalCorridorController(rng, turn_noise=noise)
+        supplied: SuppliedPolicy | None = ProportionalCorridorController(rng, turn_noise=noise)
     else:
         demonstrator, supplied = JoystickCorridorDriver(env, rng), None
     return Setup(
@@ -537,6 +549,13 @@ def add_corridor_arguments(parser: argparse.ArgumentParser) -> None:
         default="policy",
         help="example policy v_r = alpha*theta (7.3.1) or joystick stand-in (7.3.2)",
     )
+    parser.add_argument(
+        "--example-noise",
+        type=float,
+        default=RobotProtocol.example_noise,
+        help="standard deviation of Gaussian noise on the example policy's every turn "
+        "(ours; 0 is 7.3.1's policy, which leaves HEDGER outside its hull)",
+    )
     add_common_arguments(parser, runs=40)
 
 
@@ -558,6 +577,8 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     }
     if args.demonstrations is not None:
         overrides["demonstrations"] = args.demonstrations
+    if getattr(args, "example_noise", 0.0):  # the corridor bench's option only
+        overrides["example_noise"] = args.example_noise
     return overrides
 
 

@@ -17,21 +17,40 @@ class ProportionalCorridorController(SuppliedPolicy):
     A program on the robot, so it sees only the extracted features (theta is 0 when the
     corridor is not found). A fresh gain each run spreads the actions taken in any one state,
     which HEDGER needs to generalise over actions (7.3.1).
+
+    ``turn_noise`` (ours; 0 is 7.3.1's policy) adds Gaussian noise of that standard
+    deviation [action units] to every turn, clipped to the range. In our simulation a run's
+    turns are an exact line in theta, so the stored points lie on a thin slab and nearly
+    every query falls outside the independent variable hull (docs/RESULTS.md).
     """
 
-    def __init__(self, rng: np.random.Generator, gain_range: tuple[float, float] = (0.1, 0.5)):
+    def __init__(
+        self,
+        rng: np.random.Generator,
+        gain_range: tuple[float, float] = (0.1, 0.5),
+        turn_noise: float = 0.0,
+    ):
         low, high = gain_range
         if not 0 < low <= high:
             raise ValueError(f"gain_range must satisfy 0 < low <= high, got {gain_range}")
+        if not (np.isfinite(turn_noise) and turn_noise >= 0):
+            raise ValueError(
+                f"turn_noise must be a finite standard deviation >= 0 (0: no noise), "
+                f"got {turn_noise}"
+            )
         self.rng = rng
         self.gain_range = gain_range
+        self.turn_noise = float(turn_noise)
         self.gain = low
 
     def begin_episode(self) -> None:
         self.gain = float(self.rng.uniform(*self.gain_range))
 
     def __call__(self, observation: FloatArray) -> FloatArray:
-        return np.clip([self.gain * float(observation[BEARING])], -1.0, 1.0)
+        turn = np.clip([self.gain * float(observation[BEARING])], -1.0, 1.0)
+        if self.turn_noise == 0:  # no draw: the generator's stream stays 7.3.1's
+            return turn
+        return np.clip(turn + self.rng.normal(0.0, self.turn_noise, size=1), -1.0, 1.0)
 
 
 def centre_line_steering(env, lookahead: float, gain: float, lateral_offset: float = 0.0):

@@ -90,6 +90,30 @@ def test_joystick_corridor_has_no_fallback_policy():
     assert corridor_protocol("policy").demonstrations == 30
 
 
+def test_example_noise_reaches_the_demonstrator_and_the_fallback():
+    setup = corridor_setup(0, corridor_protocol("policy", example_noise=0.3))
+    assert setup.demonstrator.turn_noise == 0.3
+    assert setup.supplied_policy.turn_noise == 0.3
+    assert corridor_setup(0, corridor_protocol("policy")).demonstrator.turn_noise == 0.0
+
+
+def test_bad_example_noise_is_refused_with_the_fix():
+    with pytest.raises(ValueError, match=r"got -0\.2"):
+        corridor_protocol("policy", example_noise=-0.2)
+    with pytest.raises(ValueError, match="use it with --phase-one policy"):
+        corridor_protocol("demo", example_noise=0.3)
+    with pytest.raises(ValueError, match="use it with --phase-one policy"):
+        obstacles_protocol(1, example_noise=0.3)
+
+
+def test_example_noise_option_reaches_the_json(tmp_path):
+    path = tmp_path / "corridor.json"
+    argv = ["bench", "corridor", "--phase-one", "policy", "--seeds", "1", "--workers", "1"]
+    small = ["--demonstrations", "1", "--runs", "0", "--evaluate-every", "1"]
+    assert main([*argv, *small, "--example-noise", "0.25", "--json", str(path)]) == 0
+    assert json.loads(path.read_text())["config"]["example_noise"] == 0.25
+
+
 # ---- obstacles (7.4) ------------------------------------------------------------------
 @pytest.mark.parametrize(
     ("learner", "lwa", "confident_first", "k"),

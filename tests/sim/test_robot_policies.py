@@ -22,6 +22,34 @@ def test_bad_gain_range_is_refused():
         ProportionalCorridorController(np.random.default_rng(0), gain_range=(0.5, 0.1))
 
 
+def test_turn_noise_is_gaussian_about_alpha_theta_and_clipped_to_the_range():
+    policy = ProportionalCorridorController(np.random.default_rng(3), turn_noise=0.3)
+    policy.begin_episode()
+    theta = 0.4
+    turns = np.array([policy(np.array([5.0, 1.0, theta]))[0] for _ in range(4000)])
+    residuals = turns - policy.gain * theta  # gain * theta <= 0.2: clipping is rare
+    assert abs(residuals.mean()) < 3 * 0.3 / np.sqrt(len(turns))
+    assert residuals.std() == pytest.approx(0.3, rel=0.1)
+    assert turns.min() >= -1.0 and turns.max() <= 1.0
+    assert (turns == 1.0).sum() > 0  # P(noise > 0.8) is about 0.4 %: some hit the bound
+
+
+def test_zero_turn_noise_draws_nothing_so_the_example_runs_are_unchanged():
+    plain = ProportionalCorridorController(np.random.default_rng(5))
+    quiet = ProportionalCorridorController(np.random.default_rng(5), turn_noise=0.0)
+    for policy in (plain, quiet):
+        policy.begin_episode()
+    observation = np.array([5.0, 1.0, 0.4])
+    assert [plain(observation)[0] for _ in range(5)] == [quiet(observation)[0] for _ in range(5)]
+    assert plain.rng.random() == quiet.rng.random()
+
+
+@pytest.mark.parametrize("noise", [-0.1, float("nan"), float("inf")])
+def test_bad_turn_noise_is_refused(noise):
+    with pytest.raises(ValueError, match="turn_noise must be a finite standard deviation"):
+        ProportionalCorridorController(np.random.default_rng(0), turn_noise=noise)
+
+
 @pytest.mark.slow
 def test_corridor_oracle_beats_the_demonstrators_which_still_arrive():
     oracle, example, joystick = (r.row() for r in corridor_runs(seed=1, demonstrations=8))
