@@ -619,6 +619,19 @@ def report(
     return {"curve": summary, "references": references, "phase_two_actors": dict(actors)}
 
 
+def additions_label(protocol: RobotProtocol) -> str:
+    """Our additions to the dissertation's protocol that a run switched on, for plot titles:
+    "" when none, else e.g. ", turn noise 0.3, lambda 0.9"."""
+    parts = []
+    if protocol.example_noise:
+        parts.append(f"turn noise {protocol.example_noise:g}")
+    if protocol.trace_decay:
+        parts.append(f"lambda {protocol.trace_decay:g}")
+    if protocol.explore_hold > 1:
+        parts.append(f"exploration held {protocol.explore_hold} steps")
+    return "".join(f", {part}" for part in parts)
+
+
 def run_corridor(args: argparse.Namespace) -> dict[str, Any]:
     protocol = corridor_protocol(args.phase_one, **_overrides(args))
     start = time.perf_counter()
@@ -629,7 +642,7 @@ def run_corridor(args: argparse.Namespace) -> dict[str, Any]:
         flush=True,
     )
     results = run_seeds(protocol, seed_range(args), args.workers)
-    title = f"Corridor, {driver}, {args.learner} ({seeds_label(args)})"
+    title = f"Corridor, {driver}, {args.learner}{additions_label(protocol)} ({seeds_label(args)})"
     figures = report(
         protocol, results, driver, CORRIDOR_REFERENCE[args.phase_one], args.plot, title
     )
@@ -651,7 +664,10 @@ def run_obstacles(args: argparse.Namespace) -> dict[str, Any]:
         flush=True,
     )
     results = run_seeds(protocol, seed_range(args), args.workers)
-    title = f"Obstacles ({args.obstacles}), joystick stand-in, {args.learner} ({seeds_label(args)})"
+    title = (
+        f"Obstacles ({args.obstacles}), joystick stand-in, {args.learner}"
+        f"{additions_label(protocol)} ({seeds_label(args)})"
+    )
     quoted = OBSTACLES_REFERENCE[args.obstacles]
     figures = report(protocol, results, "joystick stand-in", quoted, args.plot, title)
     seconds = time.perf_counter() - start

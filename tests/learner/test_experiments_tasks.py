@@ -17,6 +17,7 @@ from learner.experiments.robot_tasks import (
     ACTION_WEIGHT,
     HEADING_WEIGHT,
     LEARNERS,
+    additions_label,
     corridor_protocol,
     corridor_setup,
     make_agent,
@@ -104,6 +105,15 @@ def test_bad_example_noise_is_refused_with_the_fix():
         corridor_protocol("demo", example_noise=0.3)
     with pytest.raises(ValueError, match="use it with --phase-one policy"):
         obstacles_protocol(1, example_noise=0.3)
+
+
+def test_plot_titles_name_our_additions_and_only_those_switched_on():
+    assert additions_label(corridor_protocol("policy")) == ""
+    noisy = corridor_protocol("policy", example_noise=0.3, trace_decay=0.9)
+    assert additions_label(noisy) == ", turn noise 0.3, lambda 0.9"
+    assert additions_label(obstacles_protocol(0, explore_hold=10)) == (
+        ", exploration held 10 steps"
+    )
 
 
 def test_example_noise_option_reaches_the_json(tmp_path):
