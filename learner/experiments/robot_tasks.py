@@ -68,6 +68,7 @@ from sim.policies.corridor import (
     JoystickCorridorDriver,
     OracleCorridorController,
     ProportionalCorridorController,
+    check_turn_noise,
 )
 from sim.policies.homing import HomingDriver, OracleHomingController
 from sim.robot.world import RobotEnv
@@ -180,11 +181,7 @@ class RobotProtocol:
     def __post_init__(self) -> None:
         check_trace_decay(self.trace_decay, "--trace-decay 0.9")
         check_explore_hold(self.explore_hold, "--explore-hold 5")
-        if not (np.isfinite(self.example_noise) and self.example_noise >= 0):
-            raise ValueError(
-                f"example_noise must be a finite standard deviation >= 0 (0: 7.3.1's policy, "
-                f"e.g. --example-noise 0.3), got {self.example_noise}"
-            )
+        check_turn_noise(self.example_noise, "example_noise", "--example-noise 0.3")
         if self.example_noise and (self.task, self.phase_one) != ("corridor", "policy"):
             raise ValueError(
                 f"example_noise {self.example_noise} perturbs the corridor's example policy "
@@ -577,8 +574,6 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     }
     if args.demonstrations is not None:
         overrides["demonstrations"] = args.demonstrations
-    if getattr(args, "example_noise", 0.0):  # the corridor bench's option only
-        overrides["example_noise"] = args.example_noise
     return overrides
 
 
@@ -633,7 +628,9 @@ def additions_label(protocol: RobotProtocol) -> str:
 
 
 def run_corridor(args: argparse.Namespace) -> dict[str, Any]:
-    protocol = corridor_protocol(args.phase_one, **_overrides(args))
+    protocol = corridor_protocol(
+        args.phase_one, example_noise=args.example_noise, **_overrides(args)
+    )
     start = time.perf_counter()
     driver = {"policy": "example policy", "demo": "joystick stand-in"}[args.phase_one]
     print(

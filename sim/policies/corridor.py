@@ -11,6 +11,15 @@ from sim.types import FloatArray
 BEARING = 2  # index of the bearing feature in the corridor observation
 
 
+def check_turn_noise(value: float, name: str = "turn_noise", example: str = "turn_noise=0.3"):
+    """ValueError naming the value and the fix unless it is a finite standard deviation >= 0."""
+    if not (np.isfinite(value) and value >= 0):
+        raise ValueError(
+            f"{name} must be a finite standard deviation >= 0, got {value}; e.g. {example}, "
+            "or 0 for 7.3.1's example policy without noise"
+        )
+
+
 class ProportionalCorridorController(SuppliedPolicy):
     """The example policy of 7.3.1: v_r = alpha * theta, alpha drawn in [0.1, 0.5] per run.
 
@@ -33,11 +42,7 @@ class ProportionalCorridorController(SuppliedPolicy):
         low, high = gain_range
         if not 0 < low <= high:
             raise ValueError(f"gain_range must satisfy 0 < low <= high, got {gain_range}")
-        if not (np.isfinite(turn_noise) and turn_noise >= 0):
-            raise ValueError(
-                f"turn_noise must be a finite standard deviation >= 0 (0: no noise), "
-                f"got {turn_noise}"
-            )
+        check_turn_noise(turn_noise)
         self.rng = rng
         self.gain_range = gain_range
         self.turn_noise = float(turn_noise)
