@@ -100,7 +100,7 @@ class HedgerParams:
     # differences between forces, so backing up the force taken also lifts the greedy force
     # next to it: at a state that leads to itself (mountain-car just short of the goal) the
     # two climb together to gamma d / (1 - gamma) for a difference d, and the car stops short
-    # of the goal for good (docs/RESULTS.md, "What the collapse is")
+    # of the goal for good (docs/results-mountain-car.md, "What the collapse is")
     auto_bandwidth: bool = True  # per-leaf LOOCV bandwidth (4.7.2)
     bandwidth_cv_radius: bool = False  # True: the LOOCV predicts each left-out point as
     # algorithm 7 would, LWR only where all k neighbours lie inside the kappa radius, else
@@ -119,7 +119,8 @@ class HedgerParams:
     # q_t is the average of the points just stored one step nearer the reward, so each new
     # point keeps 1 - alpha (1 - gamma) of their value instead of gamma: with gamma 0.9
     # the homing values fall 2 % a step where they should fall 10 %. No learner uses it:
-    # homing and mountain-car both did worse with it (docs/RESULTS.md)
+    # homing and mountain-car both did worse with it (docs/results-robots.md,
+    # docs/results-mountain-car.md)
     reward_bounds: tuple[float, float] | None = None  # declared (r_min, r_max), else observed
     input_weights: tuple[float, ...] | None = None  # distance weight per input after scaling
     # to [0, 1] (4.5.2); None: all 1

@@ -94,7 +94,8 @@ class JaqlParams:
     # r + gamma ((1 - lambda) max_a Q(s', a) + lambda G') (Peng and Williams' Q(lambda)).
     # One-step targets take the max over a fitted Q, and at gamma 0.99 an upward error of
     # 0.01 in that max is worth as much as a whole return along a run: the mountain-car
-    # collapse (docs/RESULTS.md, "What the collapse is") and line-car's values near 0. In a
+    # collapse (docs/results-mountain-car.md, "What the collapse is") and line-car's values
+    # near 0. In a
     # lambda-return the max weighs 1 - lambda, and the error settles at gamma (1 - lambda)
     # b / (1 - gamma) instead of gamma b / (1 - gamma): a tenth for lambda 0.9.
     explore_hold: int = 1  # [steps] how long one exploratory perturbation lasts (ours; 1 is
@@ -103,7 +104,7 @@ class JaqlParams:
     # and the burst adds one Gaussian draw to the greedy action for H steps, so that epsilon
     # stays the share of steps that explore. One step's push seldom changes where a car or
     # robot goes; H in a row can, and that is what a flat Q cannot tell the greedy search
-    # (docs/RESULTS.md, "Held exploration").
+    # (docs/results-mountain-car.md, "Held exploration").
 
     def __post_init__(self) -> None:
         if not 0 <= self.epsilon <= 1:

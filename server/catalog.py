@@ -113,7 +113,7 @@ phase-two runs on seeds 0-19). It does worse with obstacles, which keep LWA."""
 OBSTACLE_HEADING_WEIGHT = _HOMING_LEARNER[HEADING_WEIGHT]
 """The obstacle world's headings count 5 times in HEDGER's distances (4.5.2), with or without
 obstacles, so a query's neighbours face the goal and the obstacles as it does
-(docs/RESULTS.md, "Line-car and the robot tasks"): `hedger-default-k30-h5-ranked` for homing,
+(docs/results-robots.md): `hedger-default-k30-h5-ranked` for homing,
 `hedger-confident-h5` with obstacles."""
 
 
@@ -152,7 +152,7 @@ WORLDS: dict[str, WorldSpec] = {
         build=_mountain_car,
         drivers={"energy pumping": lambda env, rng: EnergyPumpingDriver(rng)},
         fallback=None,
-        # The bench's settings (learner/experiments/mountain_car.py; docs/RESULTS.md,
+        # The bench's settings (learner/experiments/mountain_car.py; docs/results-mountain-car.md,
         # "Mountain-car with JAQL"), read from there so the two cannot drift apart.
         defaults={
             "alpha": _MOUNTAIN_CAR_PROTOCOL.alpha,
@@ -217,7 +217,7 @@ WORLDS: dict[str, WorldSpec] = {
         drivers={"example policy": lambda env, rng: ProportionalCorridorController(rng)},
         fallback="example policy",
         # Confident values first: with LWA as printed the greedy runs leave the demonstrated
-        # region (docs/RESULTS.md, "Line-car and the robot tasks").
+        # region (docs/results-robots.md).
         defaults={
             "alpha": 0.2,
             "gamma": 0.99,
@@ -257,7 +257,7 @@ WORLDS: dict[str, WorldSpec] = {
             "epsilon": 0.2,
             "sigma": 0.03,
             "prefer_confident": True,
-            # as the obstacle benches' learner, hedger-confident-h5 (docs/RESULTS.md)
+            # as the obstacle benches' learner, hedger-confident-h5 (docs/results-robots.md)
             "auto_bandwidth": ROBOT_LEARNERS["hedger-confident-h5"]["auto_bandwidth"],
         },
         hedger={

@@ -1,5 +1,5 @@
-"""The result tables of the README and docs/RESULTS.md are the benches' JSON in docs/,
-formatted (README, issue 4)."""
+"""The result tables of the README and the results record (docs/RESULTS.md and its per-task
+files) are the benches' JSON in docs/, formatted (README, issue 4)."""
 
 from __future__ import annotations
 
@@ -15,7 +15,15 @@ from learner.experiments.statistics import mean_ci
 MEASURES = ("reward", "steps", "success")
 ROOT = Path(__file__).resolve().parent.parent
 README = (ROOT / "README.md").read_text(encoding="utf-8")
-RESULTS = (ROOT / "docs" / "RESULTS.md").read_text(encoding="utf-8")  # the full record
+RECORD_FILES = (
+    "RESULTS.md",
+    *(
+        f"results-{task}.md"
+        for task in ("mountain-car", "baselines", "ablation", "line-car", "robots")
+    ),
+)
+RECORD = {name: (ROOT / "docs" / name).read_text(encoding="utf-8") for name in RECORD_FILES}
+RESULTS = "\n".join(RECORD.values())  # the full record, in the index's order
 RESULTS_FLAT = " ".join(RESULTS.split())  # one line: sentences wrap anywhere
 README_FLAT = " ".join(README.split())
 
@@ -186,7 +194,7 @@ SHIFT = "mountain-car-hedger-shift"
 @pytest.mark.parametrize(
     ("name", "opening", "closing"),
     [
-        ("mountain-car-store", "#### What limits the policy", "What this shows:"),
+        ("mountain-car-store", "## What limits the policy", "What this shows:"),
         ("mountain-car-store-read", "**Read with the action almost out", "- **This corrects"),
     ],
 )
@@ -501,10 +509,41 @@ def github_anchor(heading: str) -> str:
     return re.sub(r"[^\w\- ]", "", heading.strip().lower()).replace(" ", "-")
 
 
-def test_every_link_into_the_results_record_lands_on_a_heading_or_an_anchor():
-    targets = {github_anchor(h) for h in re.findall(r"^#+\s+(.*)$", RESULTS, re.MULTILINE)}
-    targets |= set(re.findall(r'<a id="([^"]+)"></a>', RESULTS))
-    links = re.findall(r"docs/RESULTS\.md#([\w-]+)", README)
+def anchors(text: str) -> set[str]:
+    """Every heading's anchor and every explicit <a id> of a markdown file."""
+    targets = {github_anchor(h) for h in re.findall(r"^#+\s+(.*)$", text, re.MULTILINE)}
+    return targets | set(re.findall(r'<a id="([^"]+)"></a>', text))
+
+
+def test_the_record_files_are_the_ones_the_index_lists():
+    listed = set(re.findall(r"\]\((results-[\w-]+\.md)\)", RECORD["RESULTS.md"]))
+    on_disk = {path.name for path in (ROOT / "docs").glob("results-*.md")}
+    assert listed == on_disk == set(RECORD_FILES[1:])
+
+
+def test_every_link_into_the_results_record_lands_on_a_file_and_a_heading():
+    links = re.findall(r"docs/(RESULTS|results-[\w-]+)\.md(?:#([\w-]+))?\)", README)
     assert len(links) >= 10  # the README's "more" links, one per finding
-    missing = [link for link in links if link not in targets]
-    assert not missing, f"README links to no heading of docs/RESULTS.md: {missing}"
+    missing = [
+        (name, anchor)
+        for name, anchor in links
+        if f"{name}.md" not in RECORD or (anchor and anchor not in anchors(RECORD[f"{name}.md"]))
+    ]
+    assert not missing, f"README links to no file or heading of the results record: {missing}"
+
+
+def test_links_between_the_record_files_land_on_a_file_and_a_heading():
+    links = [
+        (source, name, anchor)
+        for source, text in RECORD.items()
+        for name, anchor in re.findall(
+            r"\]\(((?:RESULTS|results-[\w-]+)\.md)(?:#([\w-]+))?\)", text
+        )
+    ]
+    assert len(links) >= 5
+    missing = [
+        link
+        for link in links
+        if link[1] not in RECORD or (link[2] and link[2] not in anchors(RECORD[link[1]]))
+    ]
+    assert not missing, f"record links to no file or heading: {missing}"

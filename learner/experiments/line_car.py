@@ -71,7 +71,7 @@ LINE_CAR_HEDGER: dict[str, Any] = {"bandwidth_cv_radius": True}
 """HEDGER settings beyond the protocol's. The per-leaf bandwidth's cross-validation predicts
 as algorithm 7 does, with the kappa radius. Plain LOOCV, now that it estimates every leaf
 (commit b413598), picked bandwidths at the bottom of the range, and 4 of seeds 0-9 left the
-track (docs/RESULTS.md)."""
+track (docs/results-line-car.md)."""
 
 
 def make_hedger(env: LineCarEnv, protocol: LineCarProtocol) -> Hedger:
@@ -81,7 +81,8 @@ def make_hedger(env: LineCarEnv, protocol: LineCarProtocol) -> Hedger:
     observed reward range works (no declared bounds), and the horizon gives the n-step
     bound; the -50 exit widens Q_min once it has been seen.
 
-    k = 30 and ``prefer_confident`` are ours, chosen on seeds 0-9 (docs/RESULTS.md). Every line-car
+    k = 30 and ``prefer_confident`` are ours, chosen on seeds 0-9 (docs/results-line-car.md).
+    Every line-car
     value is negative, so the default 0 for an unsure action is the best value a state can
     have: as printed, algorithm 9 then picks unsure pushes, and a traced run that left the
     box did so. With k = 10 the confident values near the edge swung between -0.5 and -23

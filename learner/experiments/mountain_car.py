@@ -96,7 +96,7 @@ class ActionPenalty(gym.Wrapper):
 
 
 HEDGER_WEIGHTS = (1.0, 2.0, 3.0)  # 4.5.2's distance weights on (x, v, a): the velocity twice,
-# the action three times (docs/RESULTS.md, "Mountain-car with JAQL")
+# the action three times (docs/results-mountain-car.md, "Mountain-car with JAQL")
 
 BASELINES: dict[str, tuple[Callable[..., ValueFunction], Callable[..., Any]]] = {
     # name: (approximator, its parameters); both take the protocol's alpha and gamma
@@ -105,7 +105,7 @@ BASELINES: dict[str, tuple[Callable[..., ValueFunction], Callable[..., Any]]] = 
     "cmac-penalty": (Cmac, CmacParams),  # figure 7.2: trained on ActionPenalty rewards
     "lwa": (LocallyWeightedAverage, LwaParams),  # figure 7.3
     # The averager with HEDGER's neighbourhood (the "hedger" learner's k = 30 and distance
-    # weights), so that the comparison is only the approximator (docs/RESULTS.md, table 7.2)
+    # weights), so that the comparison is only the approximator (docs/results-baselines.md)
     "lwa-weighted": (
         LocallyWeightedAverage,
         functools.partial(LwaParams, k=30, input_weights=HEDGER_WEIGHTS),
@@ -285,7 +285,8 @@ LEARNERS: dict[str, dict[str, Any]] = {
     # k points or fewer were never estimated, which with k = 30 and bags of 32 was almost
     # every leaf, so every setting above was measured with the bandwidth effectively fixed.
     # With the per-leaf bandwidth working (and its LOOCV predicting as algorithm 7 does),
-    # seeds 0-3 x 500 runs collapsed to 25-31 % success by run 300-400 (docs/RESULTS.md).
+    # seeds 0-3 x 500 runs collapsed to 25-31 % success by run 300-400
+    # (docs/results-mountain-car.md).
     "hedger": {
         "input_weights": HEDGER_WEIGHTS,
         "k": 30,
@@ -293,7 +294,7 @@ LEARNERS: dict[str, dict[str, Any]] = {
         "auto_bandwidth": False,
     },
     # Neighbourhoods of nearby states and a smoothing that keeps their shape (ours; docs/
-    # RESULTS.md, "Read with the action almost out of the distance"). With the action
+    # results-mountain-car.md, "Read with the action almost out of the distance"). With the action
     # weighted 3, the neighbours of (s, -1) and (s, +1) are mostly different points from a
     # wide spread of states, and the difference of their two fits is Q's curvature across
     # those states more than the force's effect: stores valued exactly by value iteration
@@ -314,8 +315,9 @@ LEARNERS: dict[str, dict[str, Any]] = {
         "auto_bandwidth": False,
         "smoothing_shift": True,
     },
-    # hedger-shift whose shift stops at each backup's target (ours; docs/RESULTS.md, "What
-    # the collapse is"). hedger-shift's collapse is a car stopping just short of the goal,
+    # hedger-shift whose shift stops at each backup's target (ours;
+    # docs/results-mountain-car.md, "What the collapse is"). hedger-shift's collapse is a
+    # car stopping just short of the goal,
     # where a state that leads to itself lifts its values past any return: on seeds 100-103
     # x 500 runs this holds every seed (82 % success and reward 0.42 at run 500), where
     # hedger-shift lost seed 100 by run 400. On seeds 0-9 no seed collapses either (0.39
@@ -329,7 +331,8 @@ LEARNERS: dict[str, dict[str, Any]] = {
         "smoothing_shift": True,
         "shift_stops_at_target": True,
     },
-    # hedger-shift-target with the action weighted 0.5 instead of 0.1 (ours; docs/RESULTS.md,
+    # hedger-shift-target with the action weighted 0.5 instead of 0.1 (ours;
+    # docs/results-mountain-car.md,
     # "Figure 7.7 with the action weighted 0.5"). Weighted 0.1, a neighbourhood spans every
     # force, and phase two's first runs move the demonstrated values of all of them at
     # once: with lambda-returns and held exploration success dips from 91.6 % after the
@@ -351,7 +354,7 @@ LEARNERS: dict[str, dict[str, Any]] = {
     # An earlier stop's ablation (jaql bench ablation, 20 runs, then k = 15) found automatic
     # bandwidth worse; rerun on the learner above it finds no difference. This variant keeps
     # that stop's HEDGER (k = 15, the action weighted 3) with the fixed bandwidth (0.15 in
-    # scaled units) instead; docs/RESULTS.md gives its figures.
+    # scaled units) instead; docs/results-mountain-car.md gives its figures.
     "hedger-fixed-bandwidth": {"input_weights": (1.0, 1.0, 3.0), "k": 15, "auto_bandwidth": False},
 }
 """HEDGER variants: overrides of HedgerParams."""

@@ -15,7 +15,7 @@ the confident LWR answers; the robot then leaves the demonstrated region and kno
 Homing, seed 0, greedy evaluations from the 10 set-ups after 5 and 10 joystick runs: 0 and 0
 of 10 reach the goal with LWA, 10 (117 steps) and 7 (99 steps) with the default value.
 ``--learner hedger-confident`` keeps LWA but ranks confident values first in the greedy search
-(``HedgerParams.prefer_confident``). Ten seeds (docs/RESULTS.md, "Line-car and the robot tasks"):
+(``HedgerParams.prefer_confident``). Ten seeds (docs/results-robots.md):
 homing after 5 joystick runs then 5 phase-two runs, 3.7 and 6.6 of 10 reach the goal with it,
 7.6 and 7.0 with ``hedger-default`` (whose phase two takes 2.5 times the steps: where nothing
 is known the robot circles). LWA's q_t inflates the values a reverse-cache sweep stores at
@@ -84,12 +84,13 @@ LEARNERS: dict[str, dict[str, Any]] = {
     "hedger-default": {"use_lwa": False},  # unsure predictions get the default value 0
     "hedger-confident": {"prefer_confident": True},  # unsure values never win the search
     # Homing's learner: the constant default, confident values first, and k = 30 (as
-    # mountain-car and line-car). Chosen on seeds 0-9, checked on 10-19 (docs/RESULTS.md); on one
+    # mountain-car and line-car). Chosen on seeds 0-9, checked on 10-19
+    # (docs/results-robots.md); on one
     # obstacle and on the joystick corridor it does worse than hedger-confident.
     # The k = 30 learners keep the fixed bandwidth: until commit b413598 leaves of k points
     # or fewer were never estimated, which with bags of 32 was almost every leaf, so they
     # were chosen with the bandwidth effectively fixed. With per-leaf bandwidths working,
-    # hedger-default-k30-h5-ranked fell to 9.0 and 8.6 of 10 on seeds 0-9 (docs/RESULTS.md).
+    # hedger-default-k30-h5-ranked fell to 9.0 and 8.6 of 10 on seeds 0-9 (docs/results-robots.md).
     "hedger-default-k30": {
         "use_lwa": False,
         "prefer_confident": True,
@@ -99,7 +100,7 @@ LEARNERS: dict[str, dict[str, Any]] = {
     # The same with the action's distance weighted 3 (as mountain-car weights it): a
     # query's neighbours then come from its own action, not only from the learner's dense
     # phase-two points at the action it keeps taking, whose hull leaves every other action
-    # unsure (a lock-in docs/RESULTS.md traces). Steadier in homing's phase two, weaker after
+    # unsure (a lock-in docs/results-robots.md traces). Steadier in homing's phase two, weaker after
     # the demonstrations.
     "hedger-default-k30-a3": {
         "use_lwa": False,
@@ -112,7 +113,8 @@ LEARNERS: dict[str, dict[str, Any]] = {
     # neighbours then face the goal as it does. Each input is scaled by its range (2 pi,
     # 4.5 m), so unweighted 0.4 rad of heading counts as 29 cm of distance, and the fit
     # mixes states the demonstrator turned at differently; greedy runs drift off the goal's
-    # bearing and loop. Homing's learner: chosen on seeds 0-9, checked on 10-19 (docs/RESULTS.md).
+    # bearing and loop. Homing's learner: chosen on seeds 0-9, checked on 10-19
+    # (docs/results-robots.md).
     "hedger-default-k30-h5": {
         "use_lwa": False,
         "prefer_confident": True,
@@ -122,7 +124,7 @@ LEARNERS: dict[str, dict[str, Any]] = {
     },
     # hedger-default-k30-h5 where no action is known: the greedy action is the one LWA
     # ranks highest (HedgerParams.lwa_ranks_unknown), not the first of equal defaults, which
-    # circles. Acting only; the backups still see the default (docs/RESULTS.md).
+    # circles. Acting only; the backups still see the default (docs/results-robots.md).
     "hedger-default-k30-h5-ranked": {
         "use_lwa": False,
         "prefer_confident": True,
@@ -132,11 +134,12 @@ LEARNERS: dict[str, dict[str, Any]] = {
         HEADING_WEIGHT: 5.0,
     },
     # hedger-confident with homing's heading weight: the obstacle tasks' learner, and the
-    # studio's (docs/RESULTS.md). On the joystick corridor the bearing weighted 5 did worse (seed 1:
+    # studio's (docs/results-robots.md). On the joystick corridor the bearing weighted 5
+    # did worse (seed 1:
     # 0 of 5 at 7 of its 10 evaluations, against 5 of 5 at 8 without it).
     # The fixed bandwidth too: with per-leaf bandwidths estimated on every leaf (commit
     # b413598) one obstacle fell to 6.8 of 10 after 20 phase-two runs on seeds 0-9, 5.3 with
-    # the radius cross-validation, against 7.7 with the fixed bandwidth (docs/RESULTS.md).
+    # the radius cross-validation, against 7.7 with the fixed bandwidth (docs/results-robots.md).
     "hedger-confident-h5": {
         "prefer_confident": True,
         HEADING_WEIGHT: 5.0,

@@ -30,7 +30,7 @@ class ProportionalCorridorController(SuppliedPolicy):
     ``turn_noise`` (ours; 0 is 7.3.1's policy) adds Gaussian noise of that standard
     deviation [action units] to every turn, clipped to the range. In our simulation a run's
     turns are an exact line in theta, so the stored points lie on a thin slab and nearly
-    every query falls outside the independent variable hull (docs/RESULTS.md).
+    every query falls outside the independent variable hull (docs/results-robots.md).
     """
 
     def __init__(

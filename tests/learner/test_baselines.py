@@ -365,7 +365,7 @@ def test_make_value_function_builds_each_learner(name, kind):
 
 def test_the_half_action_weight_variant_is_shift_target_but_for_the_action_weight():
     # Figure 7.7's learner must differ from the one its comparison rows start from only in
-    # the weight chosen for it (docs/RESULTS.md).
+    # the weight chosen for it (docs/results-mountain-car.md).
     protocol = MountainCarProtocol()
     half = make_value_function("hedger-shift-target-a0.5", MountainCarEnv(), protocol).params
     base = make_value_function("hedger-shift-target", MountainCarEnv(), protocol).params
