@@ -122,6 +122,8 @@ def test_speed_table_is_the_json() -> None:
         ("corridor-policy-confident", 5),
         ("corridor-policy-confident-noise0.3-lambda", 5),
         ("corridor-policy-confident-noise0.3-lambda-seeds10-19", 5),
+        ("corridor-policy-fixed-noise0.3-lambda", 5),
+        ("corridor-policy-fixed-noise0.3-lambda-seeds10-19", 5),
         ("homing-confident", 10),
         ("homing-default", 10),
         ("homing-default-k30", 10),

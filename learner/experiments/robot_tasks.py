@@ -145,6 +145,12 @@ LEARNERS: dict[str, dict[str, Any]] = {
         HEADING_WEIGHT: 5.0,
         "auto_bandwidth": False,
     },
+    # hedger-confident with the fixed bandwidth, for the corridor with the noisy example
+    # policy. A trace along its greedy runs found per-leaf bandwidths of 0.02-0.06 beside
+    # 0.97 in neighbouring leaves, so Q jumps by 0.1-1.5 between turns 0.25 apart where the
+    # turns' true values differ by a few hundredths, and the greedy search weaves on the
+    # jumps (docs/results-robots.md).
+    "hedger-confident-fixed": {"prefer_confident": True, "auto_bandwidth": False},
 }
 """HEDGER variants: overrides of HedgerParams, and two distance weights (4.5.2) over the
 other inputs' 1: ACTION_WEIGHT on the action and HEADING_WEIGHT on the world's heading

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from argparse import Namespace
+from dataclasses import replace
 from typing import Any
 
 import gymnasium as gym
@@ -139,6 +140,16 @@ def test_robot_learner_variants_set_their_switches(learner, lwa, confident_first
     hedger = make_hedger(obstacles_setup(0, protocol), protocol)
     params = hedger.params
     assert (params.use_lwa, params.prefer_confident, params.k) == (lwa, confident_first, k)
+
+
+def test_fixed_bandwidth_variant_is_hedger_confident_but_for_the_bandwidth():
+    protocols = [
+        corridor_protocol("policy", learner=name)
+        for name in ("hedger-confident", "hedger-confident-fixed")
+    ]
+    confident, fixed = (make_hedger(corridor_setup(0, p), p).params for p in protocols)
+    assert confident.auto_bandwidth and not fixed.auto_bandwidth
+    assert replace(fixed, auto_bandwidth=True) == confident
 
 
 @pytest.mark.parametrize("n_obstacles", [0, 1])
