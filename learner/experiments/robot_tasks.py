@@ -36,6 +36,10 @@ weights the headings the same way on the obstacle tasks: one obstacle over 10 se
 10 after 15 + 20 runs against 5.2; two obstacles (5 seeds), 4.0 against 0.8. The
 example-policy corridor learns with neither: its actions are nearly a function of the
 bearing, so the neighbours lie on a thin slab and almost every query falls outside the hull.
+With noise on the example's turns and lambda-returns (``--example-noise 0.3 --trace-decay
+0.9``, both ours) it learns, and ``--learner hedger-confident-fixed`` (the fixed bandwidth)
+takes it to 4.5 and 4.7 of 5 after 40 phase-two runs on seeds 0-9 and 10-19, in 89.5 and
+85.1 steps against the oracle's 65.6.
 """
 
 from __future__ import annotations
