@@ -150,10 +150,11 @@ LEARNERS: dict[str, dict[str, Any]] = {
         "auto_bandwidth": False,
     },
     # hedger-confident with the fixed bandwidth, for the corridor with the noisy example
-    # policy. A trace along its greedy runs found per-leaf bandwidths of 0.02-0.06 beside
-    # 0.97 in neighbouring leaves, so Q jumps by 0.1-1.5 between turns 0.25 apart where the
-    # turns' true values differ by a few hundredths, and the greedy search weaves on the
-    # jumps (docs/results-robots.md).
+    # policy. Along its greedy runs the per-leaf bandwidths sat at both ends of their range
+    # (0.02-0.12 beside 0.97) for queries at one state, leaving holes where HEDGER answered
+    # the default; with the fixed bandwidth they go, and after 40 phase-two runs 4.5 and 4.7
+    # of 5 reach the goal (seeds 0-9, 10-19) in 89.5 and 85.1 steps, against 4.3 and 4.4 in
+    # 100.9 and 115.3 (docs/results-robots.md).
     "hedger-confident-fixed": {"prefer_confident": True, "auto_bandwidth": False},
 }
 """HEDGER variants: overrides of HedgerParams, and two distance weights (4.5.2) over the
