@@ -95,9 +95,9 @@ class JaqlParams:
     # One-step targets take the max over a fitted Q, and at gamma 0.99 an upward error of
     # 0.01 in that max is worth as much as a whole return along a run: the mountain-car
     # collapse (docs/results-mountain-car.md, "What the collapse is") and line-car's values
-    # near 0. In a
-    # lambda-return the max weighs 1 - lambda, and the error settles at gamma (1 - lambda)
-    # b / (1 - gamma) instead of gamma b / (1 - gamma): a tenth for lambda 0.9.
+    # near 0. In a lambda-return the max weighs 1 - lambda, and the error settles at
+    # gamma (1 - lambda) b / (1 - gamma) instead of gamma b / (1 - gamma): a tenth for
+    # lambda 0.9.
     explore_hold: int = 1  # [steps] how long one exploratory perturbation lasts (ours; 1 is
     # the dissertation's fresh Gaussian at every exploratory step). With hold H a step that
     # is not exploring starts a burst with probability epsilon / (H (1 - epsilon) + epsilon),

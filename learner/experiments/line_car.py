@@ -82,11 +82,10 @@ def make_hedger(env: LineCarEnv, protocol: LineCarProtocol) -> Hedger:
     bound; the -50 exit widens Q_min once it has been seen.
 
     k = 30 and ``prefer_confident`` are ours, chosen on seeds 0-9 (docs/results-line-car.md).
-    Every line-car
-    value is negative, so the default 0 for an unsure action is the best value a state can
-    have: as printed, algorithm 9 then picks unsure pushes, and a traced run that left the
-    box did so. With k = 10 the confident values near the edge swung between -0.5 and -23
-    across the actions.
+    Every line-car value is negative, so the default 0 for an unsure action is the best value
+    a state can have: as printed, algorithm 9 then picks unsure pushes, and a traced run that
+    left the box did so. With k = 10 the confident values near the edge swung between -0.5 and
+    -23 across the actions.
     """
     params = HedgerParams(
         k=protocol.k,

@@ -316,13 +316,12 @@ LEARNERS: dict[str, dict[str, Any]] = {
         "smoothing_shift": True,
     },
     # hedger-shift whose shift stops at each backup's target (ours;
-    # docs/results-mountain-car.md, "What the collapse is"). hedger-shift's collapse is a
-    # car stopping just short of the goal,
-    # where a state that leads to itself lifts its values past any return: on seeds 100-103
-    # x 500 runs this holds every seed (82 % success and reward 0.42 at run 500), where
-    # hedger-shift lost seed 100 by run 400. On seeds 0-9 no seed collapses either (0.39
-    # and 78.3 % at run 500, still climbing; 0.52 and 88.5 % at run 1000 on seeds 0-5),
-    # but it learns more slowly than hedger-shift.
+    # docs/results-mountain-car.md, "What the collapse is"). hedger-shift's collapse is a car
+    # stopping just short of the goal, where a state that leads to itself lifts its values
+    # past any return: on seeds 100-103 x 500 runs this holds every seed (82 % success and
+    # reward 0.42 at run 500), where hedger-shift lost seed 100 by run 400. On seeds 0-9 no
+    # seed collapses either (0.39 and 78.3 % at run 500, still climbing; 0.52 and 88.5 % at
+    # run 1000 on seeds 0-5), but it learns more slowly than hedger-shift.
     "hedger-shift-target": {
         "input_weights": (1.0, 4.0, 0.1),
         "k": 30,
@@ -332,15 +331,14 @@ LEARNERS: dict[str, dict[str, Any]] = {
         "shift_stops_at_target": True,
     },
     # hedger-shift-target with the action weighted 0.5 instead of 0.1 (ours;
-    # docs/results-mountain-car.md,
-    # "Figure 7.7 with the action weighted 0.5"). Weighted 0.1, a neighbourhood spans every
-    # force, and phase two's first runs move the demonstrated values of all of them at
-    # once: with lambda-returns and held exploration success dips from 91.6 % after the
-    # demonstrations to 70.9 % at run 10. Chosen on seeds 100-103 x 20 runs (those
-    # additions on, against LWA with the same): at runs 10 and 20 the action weighted 0.1
-    # gave 73 % and 89 % success, 0.3 gave 90 % and 90 %, 0.5 gave 94 % and 92 % with
-    # rewards 0.16 and 0.29, 1.0 gave 99 % but reward 0.01 at run 10, and 3.0 hit the wall
-    # on half the starts (reward -0.14). On seeds 0-9 only its reward beats LWA's early
+    # docs/results-mountain-car.md, "Figure 7.7 with the action weighted 0.5"). Weighted 0.1,
+    # a neighbourhood spans every force, and phase two's first runs move the demonstrated
+    # values of all of them at once: with lambda-returns and held exploration success dips
+    # from 91.6 % after the demonstrations to 70.9 % at run 10. Chosen on seeds 100-103 x 20
+    # runs (those additions on, against LWA with the same): at runs 10 and 20 the action
+    # weighted 0.1 gave 73 % and 89 % success, 0.3 gave 90 % and 90 %, 0.5 gave 94 % and 92 %
+    # with rewards 0.16 and 0.29, 1.0 gave 99 % but reward 0.01 at run 10, and 3.0 hit the
+    # wall on half the starts (reward -0.14). On seeds 0-9 only its reward beats LWA's early
     # (87.4 % success at run 10, against LWA's 90.8 %); on fresh seeds 20-39, a test fixed
     # before it ran, all three do at runs 10 and 20. It meets table 7.2 from run 120.
     "hedger-shift-target-a0.5": {

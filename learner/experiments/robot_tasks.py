@@ -89,8 +89,8 @@ LEARNERS: dict[str, dict[str, Any]] = {
     "hedger-confident": {"prefer_confident": True},  # unsure values never win the search
     # Homing's learner: the constant default, confident values first, and k = 30 (as
     # mountain-car and line-car). Chosen on seeds 0-9, checked on 10-19
-    # (docs/results-robots.md); on one
-    # obstacle and on the joystick corridor it does worse than hedger-confident.
+    # (docs/results-robots.md); on one obstacle and on the joystick corridor it does worse
+    # than hedger-confident.
     # The k = 30 learners keep the fixed bandwidth: until commit b413598 leaves of k points
     # or fewer were never estimated, which with bags of 32 was almost every leaf, so they
     # were chosen with the bandwidth effectively fixed. With per-leaf bandwidths working,
@@ -139,8 +139,7 @@ LEARNERS: dict[str, dict[str, Any]] = {
     },
     # hedger-confident with homing's heading weight: the obstacle tasks' learner, and the
     # studio's (docs/results-robots.md). On the joystick corridor the bearing weighted 5
-    # did worse (seed 1:
-    # 0 of 5 at 7 of its 10 evaluations, against 5 of 5 at 8 without it).
+    # did worse (seed 1: 0 of 5 at 7 of its 10 evaluations, against 5 of 5 at 8 without it).
     # The fixed bandwidth too: with per-leaf bandwidths estimated on every leaf (commit
     # b413598) one obstacle fell to 6.8 of 10 after 20 phase-two runs on seeds 0-9, 5.3 with
     # the radius cross-validation, against 7.7 with the fixed bandwidth (docs/results-robots.md).
