@@ -111,6 +111,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as error:
         print(f"jaql: {error}", file=sys.stderr)
         return 2
+    if getattr(args, "plot", None):  # every bench given --plot has written it
+        print(f"plot written to {args.plot}")
     if args.json is not None:
         write_json(args.json, figures)
         print(f"figures written to {args.json}")

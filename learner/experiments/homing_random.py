@@ -500,7 +500,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     print_table(cells, protocol)
     if args.plot:
         plot_figure(cells, args.plot, protocol)
-        print(f"figure written to {args.plot}")
     return {
         "cells": cells,
         "table_7_4": {"distances": list(TABLE_7_4_DISTANCES), **TABLE_7_4},

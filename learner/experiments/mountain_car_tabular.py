@@ -312,7 +312,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     )
     if args.plot:
         plot_training(result, config, args.plot)
-        print(f"figure written to {args.plot}")
     return {
         "curve": result.curve,
         "final": result.curve[-1],

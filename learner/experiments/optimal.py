@@ -500,7 +500,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     print(format_table(rows))
     if args.plot:
         plot_solutions(rows, config, args.plot)
-        print(f"figure written to {args.plot}")
     return {
         "rows": {row.key: row_figures(row) for row in rows},
         "references": {

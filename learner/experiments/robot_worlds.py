@@ -146,7 +146,6 @@ def run(args: argparse.Namespace) -> dict:
         from learner.experiments.pictures import draw_robot_worlds
 
         draw_robot_worlds(args.plot, seed=args.seed)
-        print(f"picture written to {args.plot}")
     return figures
 
 

@@ -179,7 +179,11 @@ def test_cli_writes_json_and_plot(tmp_path, capsys):
     assert figures["config"]["reward"] == "task" and figures["config"]["state_buckets"] == 20
     assert figures["reference"]["table_7_1_q_learning"]["reward"] == 0.54
     assert plot_path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert "table 7.1's Q-learning" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "table 7.1's Q-learning" in out
+    # the command line says where both files went, once each
+    assert out.count(f"plot written to {plot_path}") == 1
+    assert out.count(f"figures written to {figures_path}") == 1
 
 
 def test_cli_too_few_experiences_exits_2_naming_the_fix(capsys):
