@@ -7,39 +7,11 @@ phases. ``jaql bench corridor`` and ``jaql bench obstacles`` print the learning 
 beside the demonstrations measured in the same run, a true-pose oracle (our stand-in for
 the dissertation's hand-driven "optimum") and the dissertation's figures.
 
-``--learner hedger`` (the default) is HEDGER with every feature on, as 7.3 and 7.4 ran it;
-``--learner hedger-default`` answers unsure predictions with the default value 0 instead of
-the locally weighted average. With LWA the greedy search tends to pick an action just outside
-the independent variable hull, where LWA repeats the neighbours' values and so ties or beats
-the confident LWR answers; the robot then leaves the demonstrated region and knows nothing.
-Homing, seed 0, greedy evaluations from the 10 set-ups after 5 and 10 joystick runs: 0 and 0
-of 10 reach the goal with LWA, 10 (117 steps) and 7 (99 steps) with the default value.
-``--learner hedger-confident`` keeps LWA but ranks confident values first in the greedy search
-(``HedgerParams.prefer_confident``). Ten seeds (docs/results-robots.md):
-homing after 5 joystick runs then 5 phase-two runs, 3.7 and 6.6 of 10 reach the goal with it,
-7.6 and 7.0 with ``hedger-default`` (whose phase two takes 2.5 times the steps: where nothing
-is known the robot circles). LWA's q_t inflates the values a reverse-cache sweep stores at
-gamma 0.9. Five seeds: the joystick corridor after 10 runs, 4.4 of 5 with
-``hedger-confident`` (LWA as printed, seed 0: none); one obstacle after 15 + 20 runs, 6.6 of
-10 with it and 4.0 with ``hedger-default``. ``--learner hedger-default-k30`` (the default
-value, confident values first and k = 30) takes homing to 9.65 of 10 after the 5 joystick
-runs and 8.9 after 5 phase-two runs over 20 seeds, against 8.25 and 6.95 with k = 10; on one
-obstacle it falls from 3.0 of 10 after phase one to 0.6 after phase two. Homing's phase two
-circles on some seeds because the learner's own points leave every action but the one it
-takes unsure; ``--learner hedger-default-k30-a3`` weights the action's distance 3 times so
-that a query's neighbours share its action: over 20 seeds, 9.4 of 10 after 5 phase-two runs
-(98.8 steps) against 8.9 (135.5), and 9.1 against 9.65 after the demonstrations.
-``--learner hedger-default-k30-h5``, homing's learner, weights the headings' distance 5 times
-instead, so that a query's neighbours face the goal as it does: 10 of 10 at every phase-two
-evaluation on all 20 seeds, and 9.65 after the demonstrations. ``hedger-confident-h5``
-weights the headings the same way on the obstacle tasks: one obstacle over 10 seeds, 7.6 of
-10 after 15 + 20 runs against 5.2; two obstacles (5 seeds), 4.0 against 0.8. The
-example-policy corridor learns with neither: its actions are nearly a function of the
-bearing, so the neighbours lie on a thin slab and almost every query falls outside the hull.
-With noise on the example's turns and lambda-returns (``--example-noise 0.3 --trace-decay
-0.9``, both ours) it learns, and ``--learner hedger-confident-fixed`` (the fixed bandwidth)
-takes it to 4.5 and 4.7 of 5 after 40 phase-two runs on seeds 0-9 and 10-19, in 89.5 and
-85.1 steps against the oracle's 65.6.
+``--learner`` picks a HEDGER variant of ``LEARNERS``: ``hedger`` is every feature on, as 7.3
+and 7.4 ran it; the others change how HEDGER answers where it is unsure and how it weights
+the inputs, and each entry's comment says why it exists. What each measured, and the traces
+behind the choices, are in docs/results-robots.md; the figures live there, not here, so that
+they are kept in one place.
 """
 
 from __future__ import annotations
@@ -85,8 +57,15 @@ HEADING_WEIGHT = "heading_weight"  # a LEARNERS key: the same weight on every he
 
 LEARNERS: dict[str, dict[str, Any]] = {
     "hedger": {},  # every feature on (7.3, 7.4): LWA answers unsure predictions
-    "hedger-default": {"use_lwa": False},  # unsure predictions get the default value 0
-    "hedger-confident": {"prefer_confident": True},  # unsure values never win the search
+    # With LWA the greedy search tends to pick an action just outside the independent
+    # variable hull, where LWA repeats the neighbours' values and so ties or beats the
+    # confident answers; the robot leaves the demonstrated region and knows nothing (homing,
+    # seed 0, after 5 and 10 joystick runs: 0 of 10 reach the goal, against 10 and 7 with
+    # the default value). So these unsure predictions get the default value 0 instead:
+    "hedger-default": {"use_lwa": False},
+    # LWA kept, but every confident value ranks above every unsure one in the greedy search
+    # (HedgerParams.prefer_confident): the studio's corridor learner, and the obstacles' base
+    "hedger-confident": {"prefer_confident": True},
     # Homing's learner: the constant default, confident values first, and k = 30 (as
     # mountain-car and line-car). Chosen on seeds 0-9, checked on 10-19
     # (docs/results-robots.md); on one obstacle and on the joystick corridor it does worse
