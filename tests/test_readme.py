@@ -132,6 +132,8 @@ def test_speed_table_is_the_json() -> None:
         ("homing-default-k30-h5-held", 10),
         ("homing-ranked", 10),
         ("homing-ranked-held", 10),
+        ("homing-ranked-15", 10),
+        ("homing-ranked-15-held", 10),
         ("homing-default-k30-a3", 10),
         ("homing-default-k30-a3-held", 10),
         ("corridor-demo-confident-lambda", 5),
