@@ -60,8 +60,8 @@ LEARNERS: dict[str, dict[str, Any]] = {
     # With LWA the greedy search tends to pick an action just outside the independent
     # variable hull, where LWA repeats the neighbours' values and so ties or beats the
     # confident answers; the robot leaves the demonstrated region and knows nothing (homing,
-    # seed 0, after 5 and 10 joystick runs: 0 of 10 reach the goal, against 10 and 7 with
-    # the default value). So these unsure predictions get the default value 0 instead:
+    # seed 0, after 5 and 10 joystick runs, when it was chosen: 0 of 10 reach the goal, and
+    # 10 and 7 with the default value). So these unsure predictions get the default 0:
     "hedger-default": {"use_lwa": False},
     # LWA kept, but every confident value ranks above every unsure one in the greedy search
     # (HedgerParams.prefer_confident): the studio's corridor learner, and the obstacles' base
