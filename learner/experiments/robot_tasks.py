@@ -55,6 +55,16 @@ SEED_STRIDE = 1_000_003  # keeps the generators of different seeds apart
 ACTION_WEIGHT = "action_weight"  # a LEARNERS key: 4.5.2's distance weight on the action
 HEADING_WEIGHT = "heading_weight"  # a LEARNERS key: the same weight on every heading feature
 
+# The settings the k = 30 homing learners share, and those of the fixed-bandwidth
+# hedger-confident learners; LEARNERS' comments say why each exists.
+DEFAULT_K30_FIXED: dict[str, Any] = {
+    "use_lwa": False,
+    "prefer_confident": True,
+    "k": 30,
+    "auto_bandwidth": False,
+}
+CONFIDENT_FIXED: dict[str, Any] = {"prefer_confident": True, "auto_bandwidth": False}
+
 LEARNERS: dict[str, dict[str, Any]] = {
     "hedger": {},  # every feature on (7.3, 7.4): LWA answers unsure predictions
     # With LWA the greedy search tends to pick an action just outside the independent
@@ -73,47 +83,28 @@ LEARNERS: dict[str, dict[str, Any]] = {
     # The k = 30 learners keep the fixed bandwidth: until commit b413598 leaves of k points
     # or fewer were never estimated, which with bags of 32 was almost every leaf, so they
     # were chosen with the bandwidth effectively fixed. With per-leaf bandwidths working,
-    # hedger-default-k30-h5-ranked fell to 9.0 and 8.6 of 10 on seeds 0-9 (docs/results-robots.md).
-    "hedger-default-k30": {
-        "use_lwa": False,
-        "prefer_confident": True,
-        "k": 30,
-        "auto_bandwidth": False,
-    },
+    # hedger-default-k30-h5-ranked fell to 9.0 and 8.6 of 10 on seeds 0-9
+    # (docs/results-robots.md).
+    "hedger-default-k30": {**DEFAULT_K30_FIXED},
     # The same with the action's distance weighted 3 (as mountain-car weights it): a
     # query's neighbours then come from its own action, not only from the learner's dense
     # phase-two points at the action it keeps taking, whose hull leaves every other action
-    # unsure (a lock-in docs/results-robots.md traces). Steadier in homing's phase two, weaker after
-    # the demonstrations.
-    "hedger-default-k30-a3": {
-        "use_lwa": False,
-        "prefer_confident": True,
-        "k": 30,
-        "auto_bandwidth": False,
-        ACTION_WEIGHT: 3.0,
-    },
+    # unsure (a lock-in docs/results-robots.md traces). Steadier in homing's phase two,
+    # weaker after the demonstrations.
+    "hedger-default-k30-a3": {**DEFAULT_K30_FIXED, ACTION_WEIGHT: 3.0},
     # hedger-default-k30 with every heading feature's distance weighted 5: a query's
     # neighbours then face the goal as it does. Each input is scaled by its range (2 pi,
     # 4.5 m), so unweighted 0.4 rad of heading counts as 29 cm of distance, and the fit
     # mixes states the demonstrator turned at differently; greedy runs drift off the goal's
     # bearing and loop. Homing's learner: chosen on seeds 0-9, checked on 10-19
     # (docs/results-robots.md).
-    "hedger-default-k30-h5": {
-        "use_lwa": False,
-        "prefer_confident": True,
-        "k": 30,
-        "auto_bandwidth": False,
-        HEADING_WEIGHT: 5.0,
-    },
+    "hedger-default-k30-h5": {**DEFAULT_K30_FIXED, HEADING_WEIGHT: 5.0},
     # hedger-default-k30-h5 where no action is known: the greedy action is the one LWA
     # ranks highest (HedgerParams.lwa_ranks_unknown), not the first of equal defaults, which
     # circles. Acting only; the backups still see the default (docs/results-robots.md).
     "hedger-default-k30-h5-ranked": {
-        "use_lwa": False,
-        "prefer_confident": True,
+        **DEFAULT_K30_FIXED,
         "lwa_ranks_unknown": True,
-        "k": 30,
-        "auto_bandwidth": False,
         HEADING_WEIGHT: 5.0,
     },
     # hedger-confident with homing's heading weight: the obstacle tasks' learner, and the
@@ -121,19 +112,16 @@ LEARNERS: dict[str, dict[str, Any]] = {
     # did worse (seed 1: 0 of 5 at 7 of its 10 evaluations, against 5 of 5 at 8 without it).
     # The fixed bandwidth too: with per-leaf bandwidths estimated on every leaf (commit
     # b413598) one obstacle fell to 6.8 of 10 after 20 phase-two runs on seeds 0-9, 5.3 with
-    # the radius cross-validation, against 7.7 with the fixed bandwidth (docs/results-robots.md).
-    "hedger-confident-h5": {
-        "prefer_confident": True,
-        HEADING_WEIGHT: 5.0,
-        "auto_bandwidth": False,
-    },
+    # the radius cross-validation, against 7.7 with the fixed bandwidth
+    # (docs/results-robots.md).
+    "hedger-confident-h5": {**CONFIDENT_FIXED, HEADING_WEIGHT: 5.0},
     # hedger-confident with the fixed bandwidth, for the corridor with the noisy example
     # policy. Along its greedy runs the per-leaf bandwidths sat at both ends of their range
     # (0.02-0.12 beside 0.97) for queries at one state, leaving holes where HEDGER answered
     # the default; with the fixed bandwidth they go, and after 40 phase-two runs 4.5 and 4.7
     # of 5 reach the goal (seeds 0-9, 10-19) in 89.5 and 85.1 steps, against 4.3 and 4.4 in
     # 100.9 and 115.3 (docs/results-robots.md).
-    "hedger-confident-fixed": {"prefer_confident": True, "auto_bandwidth": False},
+    "hedger-confident-fixed": {**CONFIDENT_FIXED},
 }
 """HEDGER variants: overrides of HedgerParams, and two distance weights (4.5.2) over the
 other inputs' 1: ACTION_WEIGHT on the action and HEADING_WEIGHT on the world's heading
